@@ -1,0 +1,192 @@
+"""``effcomm`` command line: ``eval``, ``curves``, ``rollout``, ``train``.
+
+Bad input gives one line on stderr (``effcomm: error: …``) and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+from effcomm.envs.config import GuideScoutConfig
+from effcomm.io import atomic_write_json
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are a single line and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"effcomm: error: {message}\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _add_game_args(p: argparse.ArgumentParser, steps_default: int | None = 45) -> None:
+    p.add_argument("--snr-db", type=float, default=0.0, help="SNR = 10 log10(1/σ²) in dB (default 0)")
+    if steps_default is not None:
+        p.add_argument("--steps-max", type=int, default=steps_default, help="episode length limit (default 45)")
+    p.add_argument("--height", type=int, default=512, help="world height H (grid 0..H; default 512)")
+    p.add_argument("--width", type=int, default=512, help="world width W (default 512)")
+    p.add_argument("--k", type=float, default=32.0, help="max scout step per axis (default 32)")
+    p.add_argument("--no-context", action="store_true", help="hide ξ from the scout (ablation)")
+
+
+def _config(args: argparse.Namespace) -> GuideScoutConfig:
+    return GuideScoutConfig(
+        height=args.height,
+        width=args.width,
+        k=args.k,
+        steps_max=getattr(args, "steps_max", 45),
+        snr_db=args.snr_db,
+        context=not args.no_context,
+    )
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    return not args.no_progress and sys.stderr.isatty()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="effcomm", description="Effective communications: guide–scout MA-POMDP toolkit.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("eval", help="failure probability of a scheme over many episodes (one JSON object)")
+    p.add_argument("--policy", required=True, help="hc-mmse, hc-2phase, … (options: name:key=value) or model.zip")
+    _add_game_args(p)
+    p.add_argument("--episodes", type=_positive_int, default=1_000_000, help="episodes (default 1,000,000)")
+    p.add_argument("--seed", type=_nonneg_int, default=0, help="seed (default 0)")
+    p.add_argument("--json", metavar="FILE", help="also write the result to FILE (atomically)")
+    p.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
+    p.add_argument("--chunk-size", type=_positive_int, default=32768, help="episodes per chunk")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("curves", help="Fig. 1 (P_fail vs SNR) and Fig. 2 (P_fail vs steps_max): PNG + CSV")
+    p.add_argument("--out", default="results/curves", help="output folder (default results/curves)")
+    p.add_argument("--policies", nargs="+", default=["hc-mmse", "hc-2phase"], help="policy specs to draw")
+    p.add_argument("--episodes", type=_positive_int, default=1_000_000, help="episodes per point")
+    p.add_argument("--seed", type=_nonneg_int, default=0)
+    p.add_argument("--snr-min", type=float, default=-10.0)
+    p.add_argument("--snr-max", type=float, default=5.0)
+    p.add_argument("--snr-step", type=float, default=1.0)
+    p.add_argument("--steps", type=_positive_int, nargs="+", default=[40, 45, 50, 55], help="Fig. 2 steps_max")
+    p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
+    p.add_argument("--no-progress", action="store_true")
+
+    p = sub.add_parser("rollout", help="draw one episode as a PNG")
+    p.add_argument("--policy", required=True)
+    _add_game_args(p)
+    p.add_argument("--seed", type=_nonneg_int, default=0)
+    p.add_argument("--episode", type=_nonneg_int, default=0, help="episode index within the seed")
+    p.add_argument("--out", default="results/rollout.png", help="output PNG")
+
+    p = sub.add_parser("train", help="train R-MADDPG (writes runs/rmaddpg/<EnvId>_<N>/)")
+    try:
+        from agents.train import add_arguments
+    except ImportError as exc:  # pragma: no cover - the agents package is part of the install
+        p.set_defaults(_train_missing=str(exc))
+    else:
+        add_arguments(p)
+    return parser
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from effcomm.evaluation import EvalResult, failure_probability
+
+    config = _config(args)
+    result = failure_probability(
+        args.policy,
+        config,
+        args.episodes,
+        args.seed,
+        chunk_size=args.chunk_size,
+        workers=args.workers,
+        progress=_progress(args),
+    )
+    assert isinstance(result, EvalResult)
+    d = result.to_dict()
+    if args.json:
+        atomic_write_json(args.json, d)
+    print(json.dumps(d))
+    return 0
+
+
+def _cmd_curves(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from effcomm.channel import validate_snr_db
+    from effcomm.curves import make_curves
+
+    if not args.snr_step > 0:
+        raise ValueError(f"--snr-step must be > 0, got {args.snr_step}")
+    lo, hi = validate_snr_db(args.snr_min), validate_snr_db(args.snr_max)
+    if hi < lo:
+        raise ValueError("--snr-max must be >= --snr-min")
+    snrs = [float(x) for x in np.round(np.arange(lo, hi + 1e-9, args.snr_step), 6)]
+
+    def log(r: object) -> None:
+        print(json.dumps(r.to_dict()), file=sys.stderr)  # type: ignore[attr-defined]
+
+    paths = make_curves(args.out, args.policies, args.episodes, args.seed, snrs=snrs, steps_list=args.steps,
+                        workers=args.workers, progress=_progress(args), on_result=log)
+    print(json.dumps({k: str(v) for k, v in paths.items()}))
+    return 0
+
+
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    from effcomm.rollout import rollout
+
+    trace = rollout(args.policy, _config(args), args.seed, args.episode, args.out)
+    print(json.dumps({"png": args.out, "arrived": trace.arrived, "steps": trace.steps}))
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    if getattr(args, "_train_missing", None):
+        raise ValueError(f"training is unavailable: {args._train_missing}")
+    from agents.train import run
+
+    return int(run(args))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``effcomm`` console script.
+
+    :param argv: arguments (default ``sys.argv[1:]``).
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    commands = {"eval": _cmd_eval, "curves": _cmd_curves, "rollout": _cmd_rollout, "train": _cmd_train}
+    try:
+        return commands[args.command](args)
+    except (ValueError, FileNotFoundError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"effcomm: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("effcomm: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,72 @@
+"""Parameters of the guide–scout MA-POMDP (paper Sec. III and Sec. V), validated in one place."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+from typing import Any, Literal
+
+from effcomm.channel import noise_variance, validate_snr_db
+
+RewardDistance = Literal["after", "before"]
+
+
+@dataclass(frozen=True)
+class GuideScoutConfig:
+    """World, agent and channel parameters with the paper's defaults (Sec. V).
+
+    The treasure lies on the integer grid ``{0..height} × {0..width}`` (``[G] = {0, …, G}``,
+    Sec. III), the world is the continuous square ``[0, height] × [0, width]``, and the scout starts
+    at ``(height/2, width/2)``. The scout's position is clipped to the world after every move.
+
+    :param height: H, world size along x (grid has H+1 points).
+    :param width: W, world size along y (grid has W+1 points).
+    :param k: maximum step of the scout per axis, ``A_2 = [-k, k]²``; the context bit is
+        ``ξ = 1{‖g − p‖∞ ≤ k/2}``.
+    :param steps_max: episode length limit (truncation), i.e. the number of channel uses.
+    :param snr_db: SNR = 10·log10(1/σ_z²) in dB.
+    :param reward_distance: which position ``u`` of Eq. (11) is measured from: ``"after"`` (default)
+        uses ``u = g − p⁽ᵗ⁾`` after this step's move, so the shaping reward responds to this step's
+        action; ``"before"`` uses ``u = g − p⁽ᵗ⁻¹⁾`` as in Algorithm 1's notation.
+    :param context: whether the scout observes ξ (False is the paper's no-context ablation; ξ is then
+        reported as 0).
+    """
+
+    height: int = 512
+    width: int = 512
+    k: float = 32.0
+    steps_max: int = 45
+    snr_db: float = 0.0
+    reward_distance: RewardDistance = "after"
+    context: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("height", "width", "steps_max"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if not (isinstance(self.k, int | float) and math.isfinite(self.k) and self.k > 0):
+            raise ValueError(f"k must be a finite number > 0, got {self.k!r}")
+        object.__setattr__(self, "k", float(self.k))
+        object.__setattr__(self, "snr_db", validate_snr_db(self.snr_db))
+        if self.reward_distance not in ("after", "before"):
+            raise ValueError(f"reward_distance must be 'after' or 'before', got {self.reward_distance!r}")
+        if not isinstance(self.context, bool):
+            raise ValueError(f"context must be a bool, got {self.context!r}")
+
+    @property
+    def noise_var(self) -> float:
+        """σ_z²."""
+        return noise_variance(self.snr_db)
+
+    @property
+    def start(self) -> tuple[float, float]:
+        """p⁽⁰⁾ = (H/2, W/2)."""
+        return (self.height / 2.0, self.width / 2.0)
+
+    def replace(self, **changes: Any) -> GuideScoutConfig:
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)

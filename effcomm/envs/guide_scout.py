@@ -1,0 +1,125 @@
+"""Gymnasium face of the guide–scout game with the *joint* guide+scout action (for SB3 training).
+
+Observation (a ``Dict``; positions in world units):
+
+* ``"guide"`` — o₁ = (p_x, p_y, g_x, g_y), what the guide sees (the critic's full state, too);
+* ``"scout"`` — the scout's environmental observation (p_x, p_y, ξ); it never contains g;
+* ``"noise"`` — ε, the two standard normals of *this* step's channel noise. The environment owns the
+  realisation: it exposes it so that the policy's differentiable channel layer
+  (:class:`effcomm.torch_channel.AWGNChannelLayer`) computes m̂ = P(m) + (σ_z/√2)·ε with exactly the
+  noise the environment then applies, and it recomputes m̂ itself from the submitted message.
+
+Action: ``Box(-1, 1, (4,))`` = (Re m, Im m, a_x/k, a_y/k). Out-of-box actions are clipped (Gymnasium
+convention); the message is then projected onto the unit disk, so |m|² ≤ 1 always holds; the scout's
+step is ``k·a``. ``info`` carries the m̂ the environment applied, ξ, and ``is_success``.
+
+Episodes are the same as the evaluator's: after ``reset(seed=s)`` the env plays episodes 0, 1, 2, …
+of seed ``s`` (see :mod:`effcomm.envs.streams`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from effcomm.envs.config import GuideScoutConfig
+from effcomm.envs.game import GuideScoutGame
+from effcomm.envs.streams import BLOCK, draw_block
+
+
+class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+    """Joint-action guide–scout environment (paper Sec. III). Keyword arguments are those of
+    :class:`~effcomm.envs.config.GuideScoutConfig` (``height``, ``width``, ``k``, ``steps_max``,
+    ``snr_db``, ``reward_distance``, ``context``)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: GuideScoutConfig | None = None, **kwargs: Any) -> None:
+        super().__init__()
+        if config is None:
+            config = GuideScoutConfig(**kwargs)
+        elif kwargs:
+            config = config.replace(**kwargs)
+        self.config = config
+        h, w = float(config.height), float(config.width)
+        self.observation_space = spaces.Dict(
+            {
+                "guide": spaces.Box(
+                    low=np.zeros(4, dtype=np.float32),
+                    high=np.array([h, w, h, w], dtype=np.float32),
+                    dtype=np.float32,
+                ),
+                "scout": spaces.Box(
+                    low=np.zeros(3, dtype=np.float32),
+                    high=np.array([h, w, 1.0], dtype=np.float32),
+                    dtype=np.float32,
+                ),
+                "noise": spaces.Box(low=-np.inf, high=np.inf, shape=(2,), dtype=np.float32),
+            }
+        )
+        self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(4,), dtype=np.float32)
+        self._game: GuideScoutGame | None = None
+        self._stream_seed = 0
+        self._episode = 0
+        self._block_cache: tuple[int, np.ndarray, np.ndarray] | None = None
+
+    # -- episodes -------------------------------------------------------------------------------
+    def _draw_episode(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        block, j = divmod(index, BLOCK)
+        if self._block_cache is None or self._block_cache[0] != block:
+            c = self.config
+            g, eps = draw_block(self._stream_seed, block, c.height, c.width, c.steps_max)
+            self._block_cache = (block, g, eps)
+        _, g, eps = self._block_cache
+        return g[j : j + 1], eps[:, j : j + 1]
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Start the next episode; ``seed`` selects the episode stream and restarts it at episode 0;
+        ``options={"episode": i}`` jumps to episode ``i`` of the current stream."""
+        super().reset(seed=seed)
+        if seed is not None:
+            self._stream_seed = int(seed)
+            self._episode = 0
+            self._block_cache = None
+        if options and "episode" in options:
+            self._episode = int(options["episode"])
+        g, eps = self._draw_episode(self._episode)
+        self._episode += 1
+        self._game = GuideScoutGame(self.config, g, eps)
+        return self._observation(), {"episode": self._episode - 1}
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        game = self._game
+        assert game is not None
+        p, g = game.p[0], game.g[0]
+        t = min(game.t, self.config.steps_max - 1)
+        return {
+            "guide": np.array([p[0], p[1], g[0], g[1]], dtype=np.float32),
+            "scout": np.array([p[0], p[1], float(game.xi[0])], dtype=np.float32),
+            "noise": game._eps[t, game.ids[0]].astype(np.float32),
+        }
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """Apply the joint action (Re m, Im m, a_x/k, a_y/k); see the module docstring."""
+        if self._game is None or self._game.n_running == 0:
+            raise RuntimeError("call reset() before step()")
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if action.shape != (4,):
+            raise ValueError(f"action must have 4 entries, got shape {np.shape(action)}")
+        if np.isnan(action).any():
+            raise ValueError("action contains NaN")
+        action = np.clip(action, -1.0, 1.0)
+        game = self._game
+        mhat = game.transmit(np.array([action[0] + 1j * action[1]]))
+        result = game.move(self.config.k * action[None, 2:4])
+        obs = self._observation()
+        terminated = bool(result.terminated[0])
+        truncated = bool(result.truncated[0])
+        assert result.reward is not None
+        info = {"mhat": complex(mhat[0]), "xi": bool(game.xi[0]), "is_success": terminated}
+        return obs, float(result.reward[0]), terminated, truncated, info

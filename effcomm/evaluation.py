@@ -1,0 +1,213 @@
+"""Batched Monte-Carlo evaluation: the failure probability of a scheme (the paper's headline metric).
+
+``P_fail`` is the probability that the scout has not reached the treasure (‖g − p‖∞ ≤ 0.5) within
+``steps_max`` steps, estimated over many episodes (10⁶ in the paper, Sec. V). Episodes are processed in
+chunks (bounded memory), optionally by several worker processes; episode ``i`` of a seed is always the
+same episode (:mod:`effcomm.envs.streams`) and aggregation is exact (integer counts, ``math.fsum``), so
+results are bit-identical for the same seed whatever the chunk size or number of workers.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from effcomm.envs.config import GuideScoutConfig
+from effcomm.envs.game import EpisodeOutcomes, GuideScoutGame
+from effcomm.policies import BatchedPolicy, make_policy
+
+DEFAULT_EPISODES = 1_000_000
+DEFAULT_CHUNK = 32768
+
+
+@dataclass
+class EvalResult:
+    """Outcome of :func:`failure_probability` (the CLI prints it as one JSON object)."""
+
+    policy: str
+    snr_db: float
+    steps_max: int
+    episodes: int
+    seed: int
+    failures: int
+    p_fail: float
+    ci95: tuple[float, float]
+    mean_steps: float
+    mean_power: float
+    max_power: float
+    seconds: float
+    config: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["ci95"] = list(self.ci95)
+        return d
+
+
+def wilson_interval(failures: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (95 % by default).
+
+    :param failures: number of failures.
+    :param n: number of trials (> 0).
+    :param z: standard-normal quantile of the two-sided level.
+    """
+    if n <= 0:
+        raise ValueError("n must be positive")
+    phat = failures / n
+    denom = 1.0 + z * z / n
+    centre = (phat + z * z / (2 * n)) / denom
+    half = z * math.sqrt(phat * (1 - phat) / n + z * z / (4 * n * n)) / denom
+    lo = 0.0 if failures == 0 else max(0.0, centre - half)
+    hi = 1.0 if failures == n else min(1.0, centre + half)
+    return (lo, hi)
+
+
+StepHook = Callable[[GuideScoutGame, BatchedPolicy, np.ndarray, np.ndarray], None]
+
+
+def run_episodes(
+    policy: BatchedPolicy,
+    config: GuideScoutConfig,
+    seed: int,
+    start: int,
+    stop: int,
+    on_step: StepHook | None = None,
+) -> EpisodeOutcomes:
+    """Play episodes ``start … stop-1`` of ``seed`` with ``policy`` through the decentralized game.
+
+    Each step: the guide acts on o₁, the game applies the channel, the scout acts on o₂, the game moves
+    the scout; episodes that ended are dropped from the game and from the policy's memory.
+
+    :param policy: the scheme.
+    :param config: game parameters.
+    :param seed: run seed.
+    :param start: first episode index.
+    :param stop: one past the last episode index.
+    :param on_step: called as ``on_step(game, policy, m, a)`` after each move, before finished
+        episodes are dropped (used to trace rollouts).
+    """
+    game = GuideScoutGame.from_seed(config, seed, start, stop, compute_reward=False)
+    policy.reset(stop - start, config)
+    for _ in range(config.steps_max):
+        m = policy.guide(game.guide_observation())
+        game.transmit(m)
+        a = policy.scout(game.scout_observation())
+        game.move(a)
+        if on_step is not None:
+            on_step(game, policy, m, a)
+        keep = game.drop_finished()
+        if keep is not None:
+            if game.n_running == 0:
+                break
+            policy.keep(keep)
+    return game.outcomes
+
+
+def _chunks(episodes: int, chunk_size: int) -> Iterator[tuple[int, int]]:
+    for start in range(0, episodes, chunk_size):
+        yield start, min(start + chunk_size, episodes)
+
+
+def _worker(args: tuple[str, GuideScoutConfig, int, int, int]) -> EpisodeOutcomes:
+    spec, config, seed, start, stop = args
+    return run_episodes(make_policy(spec), config, seed, start, stop)
+
+
+def _check_counts(episodes: int, seed: int, chunk_size: int, workers: int) -> None:
+    for name, value, low in (("episodes", episodes, 1), ("chunk_size", chunk_size, 1), ("workers", workers, 1)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+
+
+def failure_probability(
+    policy: BatchedPolicy | str,
+    config: GuideScoutConfig,
+    episodes: int = DEFAULT_EPISODES,
+    seed: int = 0,
+    *,
+    chunk_size: int = DEFAULT_CHUNK,
+    workers: int = 1,
+    progress: bool = False,
+    return_outcomes: bool = False,
+) -> EvalResult | tuple[EvalResult, EpisodeOutcomes]:
+    """Estimate ``P_fail`` of a scheme over ``episodes`` episodes of ``seed``.
+
+    :param policy: a :class:`BatchedPolicy` or a spec string (``"hc-2phase"``, ``"path/model.zip"``);
+        ``workers > 1`` needs a spec string (each worker builds its own policy).
+    :param config: game parameters (SNR, steps_max, world).
+    :param episodes: number of episodes (the paper uses 10⁶).
+    :param seed: run seed; the same seed gives the same episodes for every scheme.
+    :param chunk_size: episodes simulated at once (memory bound); does not change the result.
+    :param workers: worker processes; does not change the result.
+    :param progress: show a progress bar.
+    :param return_outcomes: also return the per-episode :class:`EpisodeOutcomes`.
+    """
+    _check_counts(episodes, seed, chunk_size, workers)
+    t0 = time.perf_counter()
+    spec = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)
+    if isinstance(policy, str):
+        policy_obj = make_policy(policy)  # validates the spec before any work
+    else:
+        policy_obj = policy
+        if workers > 1:
+            raise ValueError("workers > 1 needs the policy as a spec string")
+    ranges = list(_chunks(episodes, chunk_size))
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=episodes, unit="ep", desc=str(spec), leave=False)
+    parts: list[EpisodeOutcomes] = []
+    try:
+        if workers == 1:
+            for start, stop in ranges:
+                parts.append(run_episodes(policy_obj, config, seed, start, stop))
+                if bar is not None:
+                    bar.update(stop - start)
+        else:
+            assert isinstance(policy, str)
+            jobs = [(policy, config, seed, start, stop) for start, stop in ranges]
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                for (start, stop), out in zip(ranges, pool.map(_worker, jobs), strict=True):
+                    parts.append(out)
+                    if bar is not None:
+                        bar.update(stop - start)
+    finally:
+        if bar is not None:
+            bar.close()
+    outcomes = EpisodeOutcomes(
+        steps=np.concatenate([o.steps for o in parts]),
+        arrived=np.concatenate([o.arrived for o in parts]),
+        power_sum=np.concatenate([o.power_sum for o in parts]),
+        power_max=np.concatenate([o.power_max for o in parts]),
+    )
+    failures = int(episodes - np.count_nonzero(outcomes.arrived))
+    total_steps = int(outcomes.steps.sum())
+    result = EvalResult(
+        policy=str(spec),
+        snr_db=config.snr_db,
+        steps_max=config.steps_max,
+        episodes=int(episodes),
+        seed=int(seed),
+        failures=failures,
+        p_fail=failures / episodes,
+        ci95=wilson_interval(failures, episodes),
+        mean_steps=total_steps / episodes,
+        mean_power=math.fsum(outcomes.power_sum.tolist()) / max(total_steps, 1),
+        max_power=float(outcomes.power_max.max()),
+        seconds=time.perf_counter() - t0,
+        config=config.to_dict(),
+    )
+    return (result, outcomes) if return_outcomes else result
+
+
+#: Alias with the issue's wording.
+evaluate = failure_probability
