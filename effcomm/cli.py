@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_nonneg_int, default=0, help="seed (default 0)")
     p.add_argument("--json", metavar="FILE", help="also write the result to FILE (atomically)")
     p.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
-    p.add_argument("--chunk-size", type=_positive_int, default=32768, help="episodes per chunk")
+    p.add_argument("--chunk-size", type=_positive_int, default=16384, help="episodes per chunk (whole blocks of 4096)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("curves", help="Fig. 1 (P_fail vs SNR) and Fig. 2 (P_fail vs steps_max): PNG + CSV")

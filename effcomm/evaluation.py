@@ -20,10 +20,11 @@ import numpy as np
 
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import EpisodeOutcomes, GuideScoutGame
+from effcomm.envs.streams import BLOCK
 from effcomm.policies import BatchedPolicy, make_policy
 
 DEFAULT_EPISODES = 1_000_000
-DEFAULT_CHUNK = 32768
+DEFAULT_CHUNK = 16384
 
 
 @dataclass
@@ -110,6 +111,8 @@ def run_episodes(
 
 
 def _chunks(episodes: int, chunk_size: int) -> Iterator[tuple[int, int]]:
+    """Episode ranges of whole blocks (``chunk_size`` is rounded up to a multiple of BLOCK)."""
+    chunk_size = -(-chunk_size // BLOCK) * BLOCK
     for start in range(0, episodes, chunk_size):
         yield start, min(start + chunk_size, episodes)
 
@@ -145,7 +148,8 @@ def failure_probability(
     :param config: game parameters (SNR, steps_max, world).
     :param episodes: number of episodes (the paper uses 10⁶).
     :param seed: run seed; the same seed gives the same episodes for every scheme.
-    :param chunk_size: episodes simulated at once (memory bound); does not change the result.
+    :param chunk_size: episodes simulated at once (memory bound; rounded up to whole blocks of
+        :data:`~effcomm.envs.streams.BLOCK` episodes); does not change the result.
     :param workers: worker processes; does not change the result.
     :param progress: show a progress bar.
     :param return_outcomes: also return the per-episode :class:`EpisodeOutcomes`.

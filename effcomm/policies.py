@@ -40,8 +40,8 @@ class BatchedPolicy(Protocol):
         """Complex messages ``(n_running,)`` from o₁ = (p, g)."""
         ...
 
-    def scout(self, obs: ScoutObservation) -> np.ndarray:
-        """Actions ``(n_running, 2)`` from o₂ = (m̂, p, ξ)."""
+    def scout(self, obs: ScoutObservation) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Actions ``(n_running, 2)``, or per-axis ``(a_x, a_y)``, from o₂ = (m̂, p, ξ)."""
         ...
 
     def keep(self, mask: np.ndarray) -> None:

@@ -44,8 +44,8 @@ def trace_episode(policy: BatchedPolicy, config: GuideScoutConfig, seed: int, ep
     def record(game: GuideScoutGame, pol: BatchedPolicy, m: np.ndarray, a: np.ndarray) -> None:
         nonlocal trace
         if trace is None:
-            trace = Trace(treasure=game.g[0].copy(), start=np.asarray(config.start))
-        trace.positions.append(game.p[0].copy())
+            trace = Trace(treasure=np.array([game.gx[0], game.gy[0]]), start=np.asarray(config.start))
+        trace.positions.append(np.array([game.px[0], game.py[0]]))
         trace.messages.append(complex(project_unit_disk(m[:1])[0]))
         trace.received.append(complex(game.mhat[0]))
         trace.xi.append(bool(game.xi[0]))

@@ -10,6 +10,7 @@ from stable_baselines3.common.env_checker import check_env
 
 import effcomm.envs  # noqa: F401  (registers the ids)
 from effcomm.envs import ENV_IDS, GuideScoutConfig, GuideScoutEnv, GuideScoutGame, context_bit, shaping_reward
+from effcomm.envs.streams import ArrayNoise
 
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS))
@@ -40,7 +41,7 @@ def _game(g, cfg=None, eps=None):
     g = np.atleast_2d(np.asarray(g))
     if eps is None:
         eps = np.zeros((cfg.steps_max, g.shape[0], 2))
-    return GuideScoutGame(cfg, g, eps)
+    return GuideScoutGame(cfg, g, ArrayNoise(eps))
 
 
 def test_context_bit_hand_made():
@@ -104,7 +105,7 @@ def test_scout_observation_has_no_treasure():
     game = _game([[1, 2]])
     game.transmit(np.array([0.5 + 0.5j]))
     obs = game.scout_observation()
-    assert set(vars(obs)) == {"mhat", "p", "xi"}
+    assert set(vars(obs)) == {"mhat", "px", "py", "xi"}
 
 
 def test_env_applies_its_own_noise_and_power_constraint():

@@ -6,12 +6,13 @@ One step ``t`` of the MA-POMDP (paper Sec. III) is three calls, in this order::
     mhat = game.transmit(m)                  # the environment applies the channel: m̂ = P(m) + z
     obs2 = game.scout_observation()          # o₂ = (m̂⁽ᵗ⁾, p⁽ᵗ⁻¹⁾, ξ⁽ᵗ⁻¹⁾): never g
     result = game.move(a)                    # p⁽ᵗ⁾ = clip(p⁽ᵗ⁻¹⁾ + clip(a, -k, k), world)
+    keep = game.drop_finished()              # finished episodes leave the working arrays
 
-The game owns the noise realisation (drawn per episode from :mod:`effcomm.envs.streams`) and
-enforces the power constraint by projecting every message onto the unit disk. Termination is checked
-after each move (``‖g − p⁽ᵗ⁾‖∞ ≤ 0.5``), truncation at ``t = steps_max``. Finished episodes are dropped
-from the working arrays by :meth:`GuideScoutGame.drop_finished`, so they stop costing work; their
-outcomes stay in :attr:`GuideScoutGame.outcomes`.
+The game owns the noise realisation (a :class:`~effcomm.envs.streams.NoiseSource`) and enforces the
+power constraint by projecting every message onto the unit disk. Termination is checked after each move
+(``‖g − p⁽ᵗ⁾‖∞ ≤ 0.5``; an episode whose treasure is the start cell still needs one step), truncation at
+``t = steps_max``. Finished episodes are dropped, so they stop costing work; their outcomes stay in
+:attr:`GuideScoutGame.outcomes`. Arrays are stored per axis (x and y separately) for speed.
 """
 
 from __future__ import annotations
@@ -22,25 +23,43 @@ import numpy as np
 
 from effcomm.channel import AWGNChannel, project_unit_disk
 from effcomm.envs.config import GuideScoutConfig
-from effcomm.envs.streams import draw_episodes
+from effcomm.envs.streams import NoiseSource, chunk_streams
 
 
 @dataclass
 class GuideObservation:
-    """o₁ for the episodes still running: scout position ``p`` ``(n, 2)`` and treasure ``g`` ``(n, 2)``."""
+    """o₁ for the running episodes: scout position (px, py) and treasure (gx, gy), each ``(n,)``."""
 
-    p: np.ndarray
-    g: np.ndarray
+    px: np.ndarray
+    py: np.ndarray
+    gx: np.ndarray
+    gy: np.ndarray
+
+    @property
+    def p(self) -> np.ndarray:
+        """Scout positions ``(n, 2)``."""
+        return np.stack([self.px, self.py], axis=1)
+
+    @property
+    def g(self) -> np.ndarray:
+        """Treasures ``(n, 2)``."""
+        return np.stack([self.gx, self.gy], axis=1)
 
 
 @dataclass
 class ScoutObservation:
-    """o₂ for the episodes still running: received symbol ``mhat`` ``(n,)`` complex, own position ``p``
-    ``(n, 2)`` and context bit ``xi`` ``(n,)`` bool. There is deliberately no treasure field."""
+    """o₂ for the running episodes: received symbol ``mhat`` ``(n,)`` complex, own position (px, py),
+    and context bit ``xi`` ``(n,)`` bool. There is deliberately no treasure field."""
 
     mhat: np.ndarray
-    p: np.ndarray
+    px: np.ndarray
+    py: np.ndarray
     xi: np.ndarray
+
+    @property
+    def p(self) -> np.ndarray:
+        """Scout positions ``(n, 2)``."""
+        return np.stack([self.px, self.py], axis=1)
 
 
 @dataclass
@@ -86,6 +105,11 @@ def context_bit(g: np.ndarray, p: np.ndarray, k: float) -> np.ndarray:
     return np.max(np.abs(g - p), axis=-1) <= k / 2.0
 
 
+def linf(ux: np.ndarray, uy: np.ndarray) -> np.ndarray:
+    """max(|u_x|, |u_y|), the l∞ norm of per-axis arrays."""
+    return np.maximum(np.abs(ux), np.abs(uy))
+
+
 def shaping_reward(u: np.ndarray, steps_max: int, arrived: np.ndarray) -> np.ndarray:
     """Eqs. (9)–(11): ``r = 10·1{arrived} − (10/steps_max)·log(‖u‖₁ + 1)``.
 
@@ -105,63 +129,76 @@ class GuideScoutGame:
 
     :param config: world/channel parameters.
     :param g: integer treasure positions ``(n, 2)``.
-    :param eps: standard normals for the channel noise, ``(steps, n, 2)`` with ``steps >= steps_max``.
+    :param noise: the source of the channel's standard normals.
     :param compute_reward: compute Eqs. (9)–(11) in :meth:`move` (evaluations switch it off).
     """
 
     def __init__(
-        self, config: GuideScoutConfig, g: np.ndarray, eps: np.ndarray, compute_reward: bool = True
+        self, config: GuideScoutConfig, g: np.ndarray, noise: NoiseSource, compute_reward: bool = True
     ) -> None:
         g = np.asarray(g)
         if g.ndim != 2 or g.shape[1] != 2:
             raise ValueError(f"g must have shape (n, 2), got {g.shape}")
-        if eps.shape[0] < config.steps_max or eps.shape[1:] != (g.shape[0], 2):
-            raise ValueError(f"eps must have shape (>= {config.steps_max}, {g.shape[0]}, 2), got {eps.shape}")
         self.config = config
         self.channel = AWGNChannel(config.snr_db)
+        self.noise = noise
         self.compute_reward = compute_reward
         n = g.shape[0]
-        self._eps = eps
         self.outcomes = EpisodeOutcomes.empty(n)
         self.t = 0
-        self._world = np.array([config.height, config.width], dtype=np.float64)
+        self._half_k = config.k / 2.0
         # Working arrays for the running episodes only.
         self.ids = np.arange(n)
-        self.g = g.astype(np.float64)
-        self.p = np.tile(np.asarray(config.start, dtype=np.float64), (n, 1))
-        self.xi = self._context()
+        self.gx = g[:, 0].astype(np.float64)
+        self.gy = g[:, 1].astype(np.float64)
+        self.px = np.full(n, config.start[0])
+        self.py = np.full(n, config.start[1])
+        self.xi = self._context(linf(self.gx - self.px, self.gy - self.py))
         self.mhat = np.zeros(n, dtype=np.complex128)
+        self.last_eps = np.zeros((n, 2))
         self._power_sum = np.zeros(n)
         self._power_max = np.zeros(n)
-        self._phase = 0  # 0: guide's turn, 1: scout's turn
+        self._done = np.zeros(n, dtype=bool)
+        self._terminated = np.zeros(n, dtype=bool)
+        self._turn = 0  # 0: guide's turn, 1: scout's turn
 
     @classmethod
     def from_seed(
         cls, config: GuideScoutConfig, seed: int, start: int, stop: int, compute_reward: bool = True
     ) -> GuideScoutGame:
-        """Episodes ``start … stop-1`` of ``seed`` (the same episodes every face of the env uses).
+        """Episodes ``start … stop-1`` of ``seed`` (``start`` on a block boundary), as the evaluator plays them.
 
         :param config: parameters.
         :param seed: run seed.
-        :param start: first episode index.
+        :param start: first episode index (a multiple of :data:`~effcomm.envs.streams.BLOCK`).
         :param stop: one past the last episode index.
         :param compute_reward: see the class docstring.
         """
-        g, eps = draw_episodes(seed, start, stop, config.height, config.width, config.steps_max)
-        return cls(config, g, eps, compute_reward=compute_reward)
+        g, noise = chunk_streams(seed, start, stop, config.height, config.width)
+        return cls(config, g, noise, compute_reward=compute_reward)
 
     @property
     def n_running(self) -> int:
         return int(self.ids.shape[0])
 
-    def _context(self) -> np.ndarray:
+    @property
+    def p(self) -> np.ndarray:
+        """Positions of the running episodes ``(n, 2)``."""
+        return np.stack([self.px, self.py], axis=1)
+
+    @property
+    def g(self) -> np.ndarray:
+        """Treasures of the running episodes ``(n, 2)``."""
+        return np.stack([self.gx, self.gy], axis=1)
+
+    def _context(self, dist_inf: np.ndarray) -> np.ndarray:
         if not self.config.context:
-            return np.zeros(self.g.shape[0], dtype=bool)
-        return context_bit(self.g, self.p, self.config.k)
+            return np.zeros(dist_inf.shape[0], dtype=bool)
+        return dist_inf <= self._half_k
 
     def guide_observation(self) -> GuideObservation:
         """o₁⁽ᵗ⁾ = (p⁽ᵗ⁻¹⁾, g) for the running episodes."""
-        return GuideObservation(p=self.p, g=self.g)
+        return GuideObservation(self.px, self.py, self.gx, self.gy)
 
     def transmit(self, m: np.ndarray) -> np.ndarray:
         """Apply the channel to the guide's messages and return m̂ (complex, one per running episode).
@@ -170,58 +207,78 @@ class GuideScoutGame:
 
         :param m: complex messages ``(n_running,)``.
         """
-        if self._phase != 0:
+        if self._turn != 0:
             raise RuntimeError("transmit() called twice without move()")
         m = np.asarray(m)
         if m.shape != (self.n_running,):
             raise ValueError(f"message must have shape ({self.n_running},), got {m.shape}")
-        if np.isnan(m).any():
-            raise ValueError("message contains NaN")
         m = project_unit_disk(m)
         power = m.real * m.real + m.imag * m.imag
+        if np.isnan(power).any():
+            raise ValueError("message contains NaN")
         self._power_sum += power
         np.maximum(self._power_max, power, out=self._power_max)
-        eps = self._eps[self.t][self.ids]
-        self.mhat = m + self.channel.noise_std_per_axis * (eps[:, 0] + 1j * eps[:, 1])
-        self._phase = 1
-        return self.mhat
+        eps = self.noise.draw(self.ids)
+        self.last_eps = eps
+        sd = self.channel.noise_std_per_axis
+        mhat = m + sd * eps[:, 0]
+        mhat.imag += sd * eps[:, 1]
+        self.mhat = mhat
+        self._turn = 1
+        return mhat
 
     def scout_observation(self) -> ScoutObservation:
         """o₂⁽ᵗ⁾ = (m̂⁽ᵗ⁾, p⁽ᵗ⁻¹⁾, ξ⁽ᵗ⁻¹⁾) for the running episodes; call after :meth:`transmit`."""
-        if self._phase != 1:
+        if self._turn != 1:
             raise RuntimeError("scout_observation() needs transmit() first")
-        return ScoutObservation(mhat=self.mhat, p=self.p, xi=self.xi)
+        return ScoutObservation(self.mhat, self.px, self.py, self.xi)
 
     def move(self, a: np.ndarray) -> StepResult:
         """Apply the scout's actions, clipped to ``[-k, k]²``; the position is clipped to the world.
 
-        :param a: actions ``(n_running, 2)``.
+        :param a: actions ``(n_running, 2)`` (or a tuple ``(a_x, a_y)`` of ``(n_running,)`` arrays).
         """
-        if self._phase != 1:
+        if self._turn != 1:
             raise RuntimeError("move() needs transmit() first")
-        a = np.asarray(a, dtype=np.float64)
-        if a.shape != (self.n_running, 2):
-            raise ValueError(f"action must have shape ({self.n_running}, 2), got {a.shape}")
-        if np.isnan(a).any():
+        if isinstance(a, tuple):
+            ax, ay = (np.asarray(c, dtype=np.float64) for c in a)
+        else:
+            a = np.asarray(a, dtype=np.float64)
+            if a.shape != (self.n_running, 2):
+                raise ValueError(f"action must have shape ({self.n_running}, 2), got {a.shape}")
+            ax, ay = a[:, 0], a[:, 1]
+        if ax.shape != (self.n_running,) or ay.shape != (self.n_running,):
+            raise ValueError(f"action must have {self.n_running} rows")
+        if np.isnan(ax).any() or np.isnan(ay).any():
             raise ValueError("action contains NaN")
-        k = self.config.k
-        p_before = self.p
-        p = p_before + np.clip(a, -k, k)
-        np.clip(p, 0.0, self._world, out=p)
-        self.p = p
+        c, k = self.config, self.config.k
+        px_before, py_before = self.px, self.py
+        px = px_before + np.clip(ax, -k, k)
+        py = py_before + np.clip(ay, -k, k)
+        np.clip(px, 0.0, c.height, out=px)
+        np.clip(py, 0.0, c.width, out=py)
+        self.px, self.py = px, py
         self.t += 1
-        self._phase = 0
-        u = self.g - p
-        dist_inf = np.max(np.abs(u), axis=1)
+        self._turn = 0
+        ux = self.gx - px
+        uy = self.gy - py
+        dist_inf = linf(ux, uy)
         terminated = dist_inf <= 0.5
-        truncated = ~terminated if self.t >= self.config.steps_max else np.zeros_like(terminated)
+        if self.t >= c.steps_max:
+            truncated = ~terminated
+            self._done = np.ones_like(terminated)
+        else:
+            truncated = np.zeros_like(terminated)
+            self._done = terminated
+        self._terminated = terminated
         reward = None
         if self.compute_reward:
-            u_r = u if self.config.reward_distance == "after" else self.g - p_before
-            reward = shaping_reward(u_r, self.config.steps_max, terminated)
-        self.xi = (dist_inf <= k / 2.0) if self.config.context else np.zeros_like(terminated)
-        self._last_done = terminated | truncated
-        self._last_terminated = terminated
+            if c.reward_distance == "after":
+                u = np.stack([ux, uy], axis=1)
+            else:
+                u = np.stack([self.gx - px_before, self.gy - py_before], axis=1)
+            reward = shaping_reward(u, c.steps_max, terminated)
+        self.xi = self._context(dist_inf)
         return StepResult(reward=reward, terminated=terminated, truncated=truncated)
 
     def drop_finished(self) -> np.ndarray | None:
@@ -230,21 +287,20 @@ class GuideScoutGame:
         Returns the boolean ``keep`` mask over the previous running set (so a policy can drop the same
         rows of its own state), or ``None`` if nothing ended.
         """
-        done = self._last_done
+        done = self._done
         if not done.any():
             return None
         ended = self.ids[done]
         out = self.outcomes
         out.steps[ended] = self.t
-        out.arrived[ended] = self._last_terminated[done]
+        out.arrived[ended] = self._terminated[done]
         out.power_sum[ended] = self._power_sum[done]
         out.power_max[ended] = self._power_max[done]
         keep = ~done
-        self.ids = self.ids[keep]
-        self.g = self.g[keep]
-        self.p = self.p[keep]
-        self.xi = self.xi[keep]
-        self.mhat = self.mhat[keep]
-        self._power_sum = self._power_sum[keep]
-        self._power_max = self._power_max[keep]
+        if not keep.any():
+            self.ids = self.ids[:0]
+            return keep
+        idx = np.flatnonzero(keep)
+        for name in ("ids", "gx", "gy", "px", "py", "xi", "mhat", "_power_sum", "_power_max"):
+            setattr(self, name, getattr(self, name).take(idx))
         return keep

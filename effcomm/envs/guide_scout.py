@@ -13,8 +13,8 @@ Action: ``Box(-1, 1, (4,))`` = (Re m, Im m, a_x/k, a_y/k). Out-of-box actions ar
 convention); the message is then projected onto the unit disk, so |m|² ≤ 1 always holds; the scout's
 step is ``k·a``. ``info`` carries the m̂ the environment applied, ξ, and ``is_success``.
 
-Episodes are the same as the evaluator's: after ``reset(seed=s)`` the env plays episodes 0, 1, 2, …
-of seed ``s`` (see :mod:`effcomm.envs.streams`).
+After ``reset(seed=s)`` the env plays episodes 0, 1, 2, … of seed ``s``: the same treasures as the
+evaluator's episodes, and per-episode noise (see :mod:`effcomm.envs.streams`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from gymnasium import spaces
 
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideScoutGame
-from effcomm.envs.streams import BLOCK, draw_block
+from effcomm.envs.streams import ArrayNoise, episode_generator, episode_treasure
 
 
 class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
@@ -64,17 +64,7 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._game: GuideScoutGame | None = None
         self._stream_seed = 0
         self._episode = 0
-        self._block_cache: tuple[int, np.ndarray, np.ndarray] | None = None
-
-    # -- episodes -------------------------------------------------------------------------------
-    def _draw_episode(self, index: int) -> tuple[np.ndarray, np.ndarray]:
-        block, j = divmod(index, BLOCK)
-        if self._block_cache is None or self._block_cache[0] != block:
-            c = self.config
-            g, eps = draw_block(self._stream_seed, block, c.height, c.width, c.steps_max)
-            self._block_cache = (block, g, eps)
-        _, g, eps = self._block_cache
-        return g[j : j + 1], eps[:, j : j + 1]
+        self._noise: ArrayNoise | None = None
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -85,28 +75,30 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if seed is not None:
             self._stream_seed = int(seed)
             self._episode = 0
-            self._block_cache = None
         if options and "episode" in options:
             self._episode = int(options["episode"])
-        g, eps = self._draw_episode(self._episode)
+        c = self.config
+        g = episode_treasure(self._stream_seed, self._episode, c.height, c.width)
+        eps = episode_generator(self._stream_seed, self._episode).standard_normal((c.steps_max, 1, 2))
+        self._noise = ArrayNoise(eps)
         self._episode += 1
-        self._game = GuideScoutGame(self.config, g, eps)
+        self._game = GuideScoutGame(c, g[None, :], self._noise)
         return self._observation(), {"episode": self._episode - 1}
 
     def _observation(self) -> dict[str, np.ndarray]:
-        game = self._game
-        assert game is not None
-        p, g = game.p[0], game.g[0]
-        t = min(game.t, self.config.steps_max - 1)
+        game, noise = self._game, self._noise
+        assert game is not None and noise is not None
+        px, py, gx, gy = game.px[0], game.py[0], game.gx[0], game.gy[0]
+        t = min(noise.t, self.config.steps_max - 1)
         return {
-            "guide": np.array([p[0], p[1], g[0], g[1]], dtype=np.float32),
-            "scout": np.array([p[0], p[1], float(game.xi[0])], dtype=np.float32),
-            "noise": game._eps[t, game.ids[0]].astype(np.float32),
+            "guide": np.array([px, py, gx, gy], dtype=np.float32),
+            "scout": np.array([px, py, float(game.xi[0])], dtype=np.float32),
+            "noise": noise.eps[t, 0].astype(np.float32),
         }
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         """Apply the joint action (Re m, Im m, a_x/k, a_y/k); see the module docstring."""
-        if self._game is None or self._game.n_running == 0:
+        if self._game is None or self._game.t >= self.config.steps_max:
             raise RuntimeError("call reset() before step()")
         action = np.asarray(action, dtype=np.float64).reshape(-1)
         if action.shape != (4,):

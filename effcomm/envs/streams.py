@@ -1,15 +1,19 @@
 """Per-episode random streams, shared by every face of the environment and the evaluator.
 
 Episodes are grouped in fixed blocks of :data:`BLOCK` episodes. Block ``b`` of seed ``s`` has its own
-generator, ``PCG64(SeedSequence(s, spawn_key=(b,)))``, which draws, in this order,
+generator, ``PCG64(SeedSequence(s, spawn_key=(b,)))``, which first draws the treasure positions of all
+``BLOCK`` episodes (uniform on the integer grid), so episode ``i``'s treasure is the same whatever the
+number of episodes, the chunk size, the number of workers, the scheme or the SNR (paired comparisons).
 
-1. the treasure positions ``g`` of its episodes, uniform on the integer grid, shape ``(BLOCK, 2)``;
-2. standard normals ``ε`` for the channel noise, step-major, shape ``(steps, BLOCK, 2)``.
+Channel noise is then drawn *lazily*, one step at a time and only for the episodes of the block that
+are still running (so finished episodes cost nothing): at each step the block's generator draws a
+``(running, 2)`` array of standard normals, in episode order. The noise an episode sees therefore
+depends on its block (which episodes of the block are still running), never on how blocks are grouped
+into chunks or workers, so results are bit-identical for the same seed and episode count. Chunks are
+made of whole blocks for that reason.
 
-So episode ``i`` is the same episode whatever the chunk size, the number of workers, or the face
-(batched evaluator, step-by-step decentralized game, Gymnasium env) that runs it; episodes are also
-shared across SNRs (ε is scaled by σ_z/√2 at use) and, step-major, across ``steps_max`` values
-(common random numbers make curves smoother and comparisons paired).
+The single-episode Gymnasium face (:class:`~effcomm.envs.GuideScoutEnv`) uses the block's treasure and
+a per-episode noise generator (``spawn_key=(b, 1 + j)``): the same treasure, statistically the same noise.
 """
 
 from __future__ import annotations
@@ -28,45 +32,121 @@ def block_generator(seed: int, block: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(int(block),))))
 
 
-def draw_block(seed: int, block: int, height: int, width: int, steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """Treasures ``(BLOCK, 2)`` (int64) and noise normals ``(steps, BLOCK, 2)`` of one block.
+def episode_generator(seed: int, episode: int) -> np.random.Generator:
+    """A generator for the noise of one episode played on its own (Gymnasium face).
 
-    :param seed: seed of the run.
-    :param block: block index.
+    :param seed: run seed.
+    :param episode: episode index.
+    """
+    block, j = divmod(int(episode), BLOCK)
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(block, 1 + j))))
+
+
+def draw_treasures(rng: np.random.Generator, height: int, width: int) -> np.ndarray:
+    """The ``(BLOCK, 2)`` integer treasures of a block, the first draw of its generator.
+
+    :param rng: the block's fresh generator.
     :param height: H; g_x is uniform on {0..H}.
     :param width: W; g_y is uniform on {0..W}.
-    :param steps: number of channel uses to draw noise for.
     """
-    rng = block_generator(seed, block)
     g = np.empty((BLOCK, 2), dtype=np.int64)
     g[:, 0] = rng.integers(0, height + 1, size=BLOCK)
     g[:, 1] = rng.integers(0, width + 1, size=BLOCK)
-    eps = rng.standard_normal((steps, BLOCK, 2))
-    return g, eps
+    return g
 
 
-def draw_episodes(
-    seed: int, start: int, stop: int, height: int, width: int, steps: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Treasures ``(n, 2)`` and noise normals ``(steps, n, 2)`` of episodes ``start … stop-1``.
+class NoiseSource:
+    """Interface: standard normals ``(n, 2)`` for the running episodes ``ids`` at the next step."""
 
-    :param seed: seed of the run.
-    :param start: first episode index (inclusive).
-    :param stop: last episode index (exclusive).
+    def draw(self, ids: np.ndarray) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class BlockNoise(NoiseSource):
+    """Lazy per-block noise for a chunk of whole blocks (see the module docstring).
+
+    :param generators: the blocks' generators (treasures already drawn), in order.
+    :param offsets: chunk-local index of each block's first episode, plus the chunk size at the end.
+    """
+
+    def __init__(self, generators: list[np.random.Generator], offsets: np.ndarray) -> None:
+        self.generators = generators
+        self.offsets = offsets
+
+    def draw(self, ids: np.ndarray) -> np.ndarray:
+        """:param ids: sorted chunk-local indices of the running episodes."""
+        if len(self.generators) == 1:
+            return self.generators[0].standard_normal((ids.shape[0], 2))
+        cuts = np.searchsorted(ids, self.offsets)
+        parts = [
+            rng.standard_normal((int(cuts[b + 1] - cuts[b]), 2))
+            for b, rng in enumerate(self.generators)
+            if cuts[b + 1] > cuts[b]
+        ]
+        return np.concatenate(parts) if parts else np.empty((0, 2))
+
+
+class ArrayNoise(NoiseSource):
+    """Noise given in advance as ``eps[t, episode, :]`` (replays and hand-made tests).
+
+    :param eps: standard normals ``(steps, n, 2)``.
+    """
+
+    def __init__(self, eps: np.ndarray) -> None:
+        self.eps = np.asarray(eps, dtype=np.float64)
+        self.t = 0
+
+    def draw(self, ids: np.ndarray) -> np.ndarray:
+        out = self.eps[self.t][ids]
+        self.t += 1
+        return out
+
+
+class GeneratorNoise(NoiseSource):
+    """Noise from one generator, drawn for the running episodes each step (single episodes).
+
+    :param rng: the generator.
+    """
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def draw(self, ids: np.ndarray) -> np.ndarray:
+        return self.rng.standard_normal((ids.shape[0], 2))
+
+
+def chunk_streams(seed: int, start: int, stop: int, height: int, width: int) -> tuple[np.ndarray, BlockNoise]:
+    """Treasures ``(n, 2)`` and the lazy noise source of episodes ``start … stop-1``.
+
+    ``start`` must be a multiple of :data:`BLOCK` (chunks are whole blocks); ``stop`` may end a block
+    early only for the last chunk of a run.
+
+    :param seed: run seed.
+    :param start: first episode index.
+    :param stop: one past the last episode index.
     :param height: H.
     :param width: W.
-    :param steps: number of channel uses.
     """
-    if not 0 <= start <= stop:
-        raise ValueError(f"invalid episode range [{start}, {stop})")
-    first, last = start // BLOCK, (stop - 1) // BLOCK if stop > start else start // BLOCK - 1
-    gs, es = [], []
-    for b in range(first, last + 1):
-        g, eps = draw_block(seed, b, height, width, steps)
-        lo = max(start - b * BLOCK, 0)
-        hi = min(stop - b * BLOCK, BLOCK)
-        gs.append(g[lo:hi])
-        es.append(eps[:, lo:hi])
-    if not gs:
-        return np.empty((0, 2), dtype=np.int64), np.empty((steps, 0, 2))
-    return np.concatenate(gs), np.concatenate(es, axis=1)
+    if start % BLOCK or not 0 <= start < stop:
+        raise ValueError(f"chunk [{start}, {stop}) must start on a block boundary and be non-empty")
+    gs, gens, offsets = [], [], []
+    for b in range(start // BLOCK, (stop - 1) // BLOCK + 1):
+        rng = block_generator(seed, b)
+        g = draw_treasures(rng, height, width)
+        offsets.append(b * BLOCK - start)
+        gs.append(g[: min(stop - b * BLOCK, BLOCK)])
+        gens.append(rng)
+    offsets.append(stop - start)
+    return np.concatenate(gs), BlockNoise(gens, np.asarray(offsets))
+
+
+def episode_treasure(seed: int, episode: int, height: int, width: int) -> np.ndarray:
+    """Episode ``episode``'s treasure ``(2,)`` (the same as in the evaluator).
+
+    :param seed: run seed.
+    :param episode: episode index.
+    :param height: H.
+    :param width: W.
+    """
+    block, j = divmod(int(episode), BLOCK)
+    return draw_treasures(block_generator(seed, block), height, width)[j]

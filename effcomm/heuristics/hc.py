@@ -35,7 +35,7 @@ import numpy as np
 
 from effcomm.channel import project_unit_disk
 from effcomm.envs.config import GuideScoutConfig
-from effcomm.envs.game import GuideObservation, ScoutObservation, context_bit
+from effcomm.envs.game import GuideObservation, ScoutObservation, linf
 from effcomm.posterior import grid_gaussian_moments
 
 GainRule = Literal["rms", "mean-norm"]
@@ -84,14 +84,16 @@ def expected_norm(mean: np.ndarray, var: np.ndarray) -> np.ndarray:
 class HeuristicTwoPhase:
     """HC (2 Phase), Algorithm 1, over a batch of episodes (the :class:`BatchedPolicy` interface).
 
-    Memory per episode: the scout's belief ``b₂`` (posterior mean) and ``b₁`` (posterior variance per
-    axis), the sufficient statistics of the likelihood (precision ``Λ`` and precision-weighted sum of
-    estimates), the gain, and the phase.
+    Memory per episode (stored per axis for speed): the scout's belief ``b₂`` (posterior mean) and
+    ``b₁`` (posterior variance), the likelihood's sufficient statistics (precision ``Λ`` and the
+    precision-weighted sum of estimates), the gains, and the phase.
 
     :param options: scheme options; ``HCOptions(two_phase=False)`` is HC (MMSE).
     """
 
     name = "hc-2phase"
+    _STATE = ("b2x", "b2y", "b1x", "b1y", "lam", "wx", "wy", "d_nominal", "d_used", "guide_phase2",
+              "scout_phase2")
 
     def __init__(self, options: HCOptions | None = None) -> None:
         self.options = options or HCOptions()
@@ -103,108 +105,115 @@ class HeuristicTwoPhase:
         """Start ``n`` episodes: uniform prior on the grid, ``b₂ = (H/2, W/2)``, ``b₁ = ((G+1)²−1)/12``."""
         self.config = config
         self.noise_var = config.noise_var
-        self.size = np.array([config.height, config.width], dtype=np.float64)
         self.t = 0
-        prior_var = ((self.size + 1.0) ** 2 - 1.0) / 12.0
-        self.b2 = np.tile(self.size / 2.0, (n, 1))
-        self.b1 = np.tile(prior_var, (n, 1))
+        h, w = float(config.height), float(config.width)
+        self.b2x, self.b2y = np.full(n, h / 2.0), np.full(n, w / 2.0)
+        self.b1x, self.b1y = np.full(n, ((h + 1) ** 2 - 1) / 12.0), np.full(n, ((w + 1) ** 2 - 1) / 12.0)
         self.lam = np.zeros(n)
-        self.wsum = np.zeros((n, 2))
+        self.wx, self.wy = np.zeros(n), np.zeros(n)
         self.d_nominal = np.zeros(n)
         self.d_used = np.zeros(n)
         self.guide_phase2 = np.zeros(n, dtype=bool)
         self.scout_phase2 = np.zeros(n, dtype=bool)
 
     def keep(self, mask: np.ndarray) -> None:
-        for name in ("b2", "b1", "lam", "wsum", "d_nominal", "d_used", "guide_phase2", "scout_phase2"):
-            setattr(self, name, getattr(self, name)[mask])
+        idx = np.flatnonzero(mask)
+        for name in self._STATE:
+            setattr(self, name, getattr(self, name).take(idx))
 
     def guide(self, obs: GuideObservation) -> np.ndarray:
         """The guide's message ``m = d·(u_x + j u_y)`` with ``u = g − p`` (Algorithm 1)."""
-        p, g = obs.p, obs.g
-        u = g - p
+        ux = obs.gx - obs.px
+        uy = obs.gy - obs.py
         phase2 = self.guide_phase2
-        if self.options.two_phase and self.t > 0:
-            phase2 |= context_bit(g, p, self.config.k)
-        d_nom = self._phase1_gain(p)
-        if phase2.any():
-            exponent = np.minimum(self.d_nominal[phase2] ** 2 / (16.0 * self.noise_var), _MAX_GAIN_EXPONENT)
-            d_nom[phase2] = 2.0 * np.exp(exponent)
+        if self.options.two_phase and self.config.context and self.t > 0:
+            # ξ, which the guide computes from o₁; without context the scout cannot switch, so neither does it.
+            phase2 |= linf(ux, uy) <= self.config.k / 2.0
+        d_nom = self._phase1_gain(obs.px, obs.py)
+        if self.options.two_phase and phase2.any():
+            rows = np.flatnonzero(phase2)
+            exponent = np.minimum(self.d_nominal[rows] ** 2 / (16.0 * self.noise_var), _MAX_GAIN_EXPONENT)
+            d_nom[rows] = 2.0 * np.exp(exponent)
         self.d_nominal = d_nom
-        v = u[:, 0] + 1j * u[:, 1]
         if self.options.power == "genie":
-            norm_v = np.abs(v)
-            d = np.where(d_nom * norm_v > 1.0, 1.0 / np.maximum(norm_v, 1e-300), d_nom)
-            m = d * v
+            norm_v = np.sqrt(ux * ux + uy * uy)
+            d = np.minimum(d_nom, 1.0 / np.maximum(norm_v, 1e-300))
         else:
             d = d_nom
-            m = d * v
+        m = np.empty(ux.shape[0], dtype=np.complex128)
+        m.real = d * ux
+        m.imag = d * uy
+        if self.options.power == "clip":
             m = project_unit_disk(m)
         self.d_used = d  # the gain the scout divides by (known to the scout, as in the paper)
         return m
 
-    def scout(self, obs: ScoutObservation) -> np.ndarray:
+    def scout(self, obs: ScoutObservation) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """The scout's belief update and move (Algorithm 1); reads only o₂ = (m̂, p, ξ) and d."""
-        p = obs.p
+        px, py = obs.px, obs.py
         k = self.config.k
         phase2 = self.scout_phase2
         if self.options.two_phase and self.t > 0:
             phase2 |= obs.xi
         d = self.d_used
-        # MVU estimate from this message and its precision per axis, 2d²/σ_z².
-        ghat = p + np.stack([obs.mhat.real, obs.mhat.imag], axis=1) / d[:, None]
-        precision = 2.0 * d * d / self.noise_var
+        inv_d = 1.0 / d
+        # MVU estimate ĝ = p + m̂/d from this message; its precision per axis is 2d²/σ_z².
+        precision = (2.0 / self.noise_var) * (d * d)
         self.lam += precision
-        self.wsum += precision[:, None] * ghat
-        mu = self.wsum / self.lam[:, None]
-        a = np.empty_like(p)
-        if phase2.any():
-            ph1 = np.flatnonzero(~phase2)
-            ph2 = np.flatnonzero(phase2)
-            target = np.clip(np.rint(mu[ph2]), 0.0, self.size)
-            a[ph2] = np.clip(target - p[ph2], -k, k)
-            if ph1.size:
-                a[ph1] = self._phase1_move(mu, p, ph1)
-        else:
-            a[:] = self._phase1_move(mu, p, None)
+        self.wx += precision * (px + obs.mhat.real * inv_d)
+        self.wy += precision * (py + obs.mhat.imag * inv_d)
+        inv_lam = 1.0 / self.lam
+        mux = self.wx * inv_lam
+        muy = self.wy * inv_lam
         self.t += 1
-        return a
+        if not (self.options.two_phase and phase2.any()):
+            self._update_belief(mux, muy, inv_lam, None)
+            return np.clip(self.b2x - px, -k, k), np.clip(self.b2y - py, -k, k)
+        # Phase 2: move to the grid point nearest the MLE μ; phase 1 rows: towards b₂.
+        tx = np.clip(np.rint(mux), 0.0, self.config.height)
+        ty = np.clip(np.rint(muy), 0.0, self.config.width)
+        rows = np.flatnonzero(~phase2)
+        if rows.size:
+            self._update_belief(mux, muy, inv_lam, rows)
+            tx[rows] = self.b2x[rows]
+            ty[rows] = self.b2y[rows]
+        return np.clip(tx - px, -k, k), np.clip(ty - py, -k, k)
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         """The scout's memory for the running episodes (for rollouts): belief mean ``b2``, belief
         variance ``b1``, likelihood mean ``mu`` and variance ``var``, phase, and the gain used."""
         lam = np.maximum(self.lam, 1e-300)
         return {
-            "b2": self.b2.copy(),
-            "b1": self.b1.copy(),
-            "mu": self.wsum / lam[:, None],
+            "b2": np.stack([self.b2x, self.b2y], axis=1),
+            "b1": np.stack([self.b1x, self.b1y], axis=1),
+            "mu": np.stack([self.wx / lam, self.wy / lam], axis=1),
             "var": 1.0 / lam,
             "phase": 1 + self.scout_phase2.astype(np.int64),
             "gain": self.d_used.copy(),
         }
 
     # -- internals ----------------------------------------------------------------------------------
-    def _phase1_gain(self, p: np.ndarray) -> np.ndarray:
-        offset = self.b2 - p
+    def _phase1_gain(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        ox = self.b2x - px
+        oy = self.b2y - py
         if self.options.gain == "rms":
-            sigma = np.sqrt(np.sum(offset * offset, axis=1) + self.b1[:, 0] + self.b1[:, 1])
-        else:
-            sigma = expected_norm(offset, self.b1)
+            sigma2 = ox * ox + oy * oy + self.b1x + self.b1y
+            return 1.0 / np.sqrt(np.maximum(sigma2, 1e-300))
+        sigma = expected_norm(np.stack([ox, oy], axis=1), np.stack([self.b1x, self.b1y], axis=1))
         return 1.0 / np.maximum(sigma, 1e-150)
 
-    def _phase1_move(self, mu: np.ndarray, p: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
-        """Update b₂, b₁ (posterior moments on the grid) for ``rows`` and return clip(b₂ − p, ±k)."""
-        var = 1.0 / self.lam if rows is None else 1.0 / self.lam[rows]
-        m = mu if rows is None else mu[rows]
-        b2 = np.empty_like(m)
-        b1 = np.empty_like(m)
-        for axis in (0, 1):
-            b2[:, axis], b1[:, axis] = grid_gaussian_moments(m[:, axis], var, int(self.size[axis]))
+    def _update_belief(
+        self, mux: np.ndarray, muy: np.ndarray, var: np.ndarray, rows: np.ndarray | None
+    ) -> None:
+        """b₂, b₁ = posterior moments on the grid of the Gaussian likelihood N(μ, var) (for ``rows``)."""
+        h, w = self.config.height, self.config.width
         if rows is None:
-            self.b2, self.b1 = b2, b1
-            return np.clip(b2 - p, -self.config.k, self.config.k)
-        self.b2[rows], self.b1[rows] = b2, b1
-        return np.clip(b2 - p[rows], -self.config.k, self.config.k)
+            self.b2x, self.b1x = grid_gaussian_moments(mux, var, h)
+            self.b2y, self.b1y = grid_gaussian_moments(muy, var, w)
+            return
+        v = var[rows]
+        self.b2x[rows], self.b1x[rows] = grid_gaussian_moments(mux[rows], v, h)
+        self.b2y[rows], self.b1y[rows] = grid_gaussian_moments(muy[rows], v, w)
 
 
 class HeuristicMMSE(HeuristicTwoPhase):
