@@ -67,7 +67,8 @@ def _progress(args: argparse.Namespace) -> bool:
     return not args.no_progress and sys.stderr.isatty()
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
+    """The ``effcomm`` parser; ``with_train=False`` skips importing the training stack (torch)."""
     parser = _Parser(prog="effcomm", description="Effective communications: guide–scout MA-POMDP toolkit.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
@@ -101,12 +102,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results/rollout.png", help="output PNG")
 
     p = sub.add_parser("train", help="train R-MADDPG (writes runs/rmaddpg/<EnvId>_<N>/)")
-    try:
-        from agents.train import add_arguments
-    except ImportError as exc:  # pragma: no cover - the agents package is part of the install
-        p.set_defaults(_train_missing=str(exc))
-    else:
-        add_arguments(p)
+    if with_train:
+        try:
+            from agents.train import add_arguments
+        except ImportError as exc:  # pragma: no cover - the agents package is part of the install
+            p.set_defaults(_train_missing=str(exc))
+        else:
+            add_arguments(p)
     return parser
 
 
@@ -174,7 +176,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     :param argv: arguments (default ``sys.argv[1:]``).
     """
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # Only `train` (and the top-level help) needs the training stack; heuristics stay torch-free.
+    with_train = not argv or argv[0] in ("train", "-h", "--help")
+    parser = build_parser(with_train=with_train)
     args = parser.parse_args(argv)
     commands = {"eval": _cmd_eval, "curves": _cmd_curves, "rollout": _cmd_rollout, "train": _cmd_train}
     try:

@@ -80,7 +80,7 @@ def _plot(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    fig, ax = plt.subplots(figsize=(7.2, 6.0))
     floor = 1.0
     for spec in dict.fromkeys(r.policy for r in results):
         rows = sorted((r for r in results if r.policy == spec), key=lambda r: getattr(r, xkey))
@@ -104,7 +104,7 @@ def _plot(
     ax.set_ylabel("P(fail)")
     ax.set_title(title, fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=1, frameon=False)
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=120))
     plt.close(fig)

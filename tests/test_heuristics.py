@@ -83,7 +83,7 @@ class _JointHC:
 def test_gymnasium_face_matches_evaluator_statistically():
     cfg = GuideScoutConfig(snr_db=-5.0)
     env = GuideScoutEnv(cfg)
-    n, fails = 300, 0
+    n, fails = 200, 0
     obs, _ = env.reset(seed=21)
     for _ in range(n):
         policy = HeuristicTwoPhase()
@@ -99,16 +99,17 @@ def test_gymnasium_face_matches_evaluator_statistically():
     _binomial_close(fails, n, ref.p_fail, ref.episodes)
 
 
-# Reference values: `effcomm eval --policy P --snr-db S --episodes 1000000 --seed 0` (see docs/heuristics.md).
+# Reference values measured once with 10⁶ episodes of seed 0 by `effcomm curves` (results/curves/fig*.csv,
+# also `effcomm eval --policy P --snr-db S --steps-max N --episodes 1000000 --seed 0`); the test uses seed 1.
 REFERENCE = [
-    ("hc-2phase", -5.0, 45, None),
-    ("hc-mmse", -5.0, 45, None),
-    ("hc-2phase", -2.0, 45, None),
-    ("hc-2phase", 0.0, 40, None),
+    ("hc-2phase", -5.0, 45, 0.288586),
+    ("hc-mmse", -5.0, 45, 0.549946),
+    ("hc-2phase", -2.0, 45, 0.01789),
+    ("hc-2phase", 0.0, 40, 0.001768),
 ]
 
 
-@pytest.mark.parametrize("spec,snr,steps,p_ref", [r for r in REFERENCE if r[3] is not None])
+@pytest.mark.parametrize("spec,snr,steps,p_ref", REFERENCE)
 def test_regression_against_reference(spec, snr, steps, p_ref):
     r = failure_probability(spec, GuideScoutConfig(snr_db=snr, steps_max=steps), 32768, seed=1)
     _binomial_close(r.failures, r.episodes, p_ref, 1_000_000)

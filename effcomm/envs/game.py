@@ -212,10 +212,13 @@ class GuideScoutGame:
         m = np.asarray(m)
         if m.shape != (self.n_running,):
             raise ValueError(f"message must have shape ({self.n_running},), got {m.shape}")
-        m = project_unit_disk(m)
+        m = np.asarray(m, dtype=np.complex128)
         power = m.real * m.real + m.imag * m.imag
-        if np.isnan(power).any():
-            raise ValueError("message contains NaN")
+        if not power.max(initial=0.0) <= 1.0:  # also catches NaN
+            if np.isnan(power).any():
+                raise ValueError("message contains NaN")
+            m = project_unit_disk(m)
+            power = m.real * m.real + m.imag * m.imag
         self._power_sum += power
         np.maximum(self._power_max, power, out=self._power_max)
         eps = self.noise.draw(self.ids)
