@@ -28,17 +28,30 @@ def main() -> None:
     cfg = GuideScoutConfig(snr_db=args.snr_db, steps_max=args.steps_max)
     for spec in args.policy:
         t0 = time.perf_counter()
-        r = failure_probability(spec, cfg, args.episodes, seed=0, workers=args.workers, chunk_size=args.chunk_size)
+        r = failure_probability(
+            spec, cfg, args.episodes, seed=0, workers=args.workers, chunk_size=args.chunk_size
+        )
         wall = time.perf_counter() - t0
         assert isinstance(r, EvalResult)
         self_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         child_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-        print(json.dumps({
-            "policy": spec, "episodes": args.episodes, "workers": args.workers, "snr_db": args.snr_db,
-            "steps_max": args.steps_max, "wall_s": round(wall, 3), "episodes_per_s": round(args.episodes / wall),
-            "peak_rss_main_mb": round(self_kb / 1024, 1), "peak_rss_worker_mb": round(child_kb / 1024, 1),
-            "p_fail": r.p_fail, "mean_steps": r.mean_steps,
-        }))
+        print(
+            json.dumps(
+                {
+                    "policy": spec,
+                    "episodes": args.episodes,
+                    "workers": args.workers,
+                    "snr_db": args.snr_db,
+                    "steps_max": args.steps_max,
+                    "wall_s": round(wall, 3),
+                    "episodes_per_s": round(args.episodes / wall),
+                    "peak_rss_main_mb": round(self_kb / 1024, 1),
+                    "peak_rss_worker_mb": round(child_kb / 1024, 1),
+                    "p_fail": r.p_fail,
+                    "mean_steps": r.mean_steps,
+                }
+            )
+        )
 
 
 if __name__ == "__main__":

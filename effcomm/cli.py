@@ -45,7 +45,9 @@ def _nonneg_int(text: str) -> int:
 def _add_game_args(p: argparse.ArgumentParser, steps_default: int | None = 45) -> None:
     p.add_argument("--snr-db", type=float, default=0.0, help="SNR = 10 log10(1/σ²) in dB (default 0)")
     if steps_default is not None:
-        p.add_argument("--steps-max", type=int, default=steps_default, help="episode length limit (default 45)")
+        p.add_argument(
+            "--steps-max", type=int, default=steps_default, help="episode length limit (default 45)"
+        )
     p.add_argument("--height", type=int, default=512, help="world height H (grid 0..H; default 512)")
     p.add_argument("--width", type=int, default=512, help="world width W (default 512)")
     p.add_argument("--k", type=float, default=32.0, help="max scout step per axis (default 32)")
@@ -73,13 +75,17 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("eval", help="failure probability of a scheme over many episodes (one JSON object)")
-    p.add_argument("--policy", required=True, help="hc-mmse, hc-2phase, … (options: name:key=value) or model.zip")
+    p.add_argument(
+        "--policy", required=True, help="hc-mmse, hc-2phase, … (options: name:key=value) or model.zip"
+    )
     _add_game_args(p)
     p.add_argument("--episodes", type=_positive_int, default=1_000_000, help="episodes (default 1,000,000)")
     p.add_argument("--seed", type=_nonneg_int, default=0, help="seed (default 0)")
     p.add_argument("--json", metavar="FILE", help="also write the result to FILE (atomically)")
     p.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
-    p.add_argument("--chunk-size", type=_positive_int, default=16384, help="episodes per chunk (whole blocks of 4096)")
+    p.add_argument(
+        "--chunk-size", type=_positive_int, default=16384, help="episodes per chunk (whole blocks of 4096)"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("curves", help="Fig. 1 (P_fail vs SNR) and Fig. 2 (P_fail vs steps_max): PNG + CSV")
@@ -90,7 +96,9 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--snr-min", type=float, default=-10.0)
     p.add_argument("--snr-max", type=float, default=5.0)
     p.add_argument("--snr-step", type=float, default=1.0)
-    p.add_argument("--steps", type=_positive_int, nargs="+", default=[40, 45, 50, 55], help="Fig. 2 steps_max")
+    p.add_argument(
+        "--steps", type=_positive_int, nargs="+", default=[40, 45, 50, 55], help="Fig. 2 steps_max"
+    )
     p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
     p.add_argument("--no-progress", action="store_true")
 
@@ -149,8 +157,17 @@ def _cmd_curves(args: argparse.Namespace) -> int:
     def log(r: object) -> None:
         print(json.dumps(r.to_dict()), file=sys.stderr)  # type: ignore[attr-defined]
 
-    paths = make_curves(args.out, args.policies, args.episodes, args.seed, snrs=snrs, steps_list=args.steps,
-                        workers=args.workers, progress=_progress(args), on_result=log)
+    paths = make_curves(
+        args.out,
+        args.policies,
+        args.episodes,
+        args.seed,
+        snrs=snrs,
+        steps_list=args.steps,
+        workers=args.workers,
+        progress=_progress(args),
+        on_result=log,
+    )
     print(json.dumps({k: str(v) for k, v in paths.items()}))
     return 0
 

@@ -21,8 +21,21 @@ from effcomm.io import atomic_write, atomic_write_text
 
 FIG1_SNRS = tuple(float(x) for x in np.arange(-10.0, 5.0 + 1e-9, 1.0))
 FIG2_STEPS = (40, 45, 50, 55)
-CSV_FIELDS = ("policy", "snr_db", "steps_max", "episodes", "seed", "failures", "p_fail", "ci95_lo",
-              "ci95_hi", "mean_steps", "mean_power", "max_power", "seconds")
+CSV_FIELDS = (
+    "policy",
+    "snr_db",
+    "steps_max",
+    "episodes",
+    "seed",
+    "failures",
+    "p_fail",
+    "ci95_lo",
+    "ci95_hi",
+    "mean_steps",
+    "mean_power",
+    "max_power",
+    "seconds",
+)
 
 
 def sweep(
@@ -90,8 +103,14 @@ def _plot(
         hi = np.array([r.ci95[1] for r in rows])
         pos = p > 0
         (line,) = ax.plot(x[pos], p[pos], "o-", label=spec, ms=4)
-        ax.errorbar(x[pos], p[pos], yerr=[p[pos] - lo[pos], hi[pos] - p[pos]], fmt="none",
-                    ecolor=line.get_color(), capsize=2)
+        ax.errorbar(
+            x[pos],
+            p[pos],
+            yerr=[p[pos] - lo[pos], hi[pos] - p[pos]],
+            fmt="none",
+            ecolor=line.get_color(),
+            capsize=2,
+        )
         if (~pos).any():
             ax.plot(x[~pos], hi[~pos], "v", color=line.get_color(), ms=6)
         floor = min(floor, float(np.min(np.where(pos, lo, hi))) if len(p) else floor)
@@ -110,23 +129,33 @@ def _plot(
     plt.close(fig)
 
 
-def _bounds_vs_snr(snrs: np.ndarray, steps_max: int, n_messages: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def _bounds_vs_snr(
+    snrs: np.ndarray, steps_max: int, n_messages: int
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     from effcomm.limits import bound_labels, fano_bound, metaconverse_bound
 
     labels = bound_labels()
     return {
         labels["fano"]: (snrs, np.asarray(fano_bound(snrs, steps_max, n_messages), dtype=float)),
-        labels["metaconverse"]: (snrs, np.asarray(metaconverse_bound(snrs, steps_max, n_messages), dtype=float)),
+        labels["metaconverse"]: (
+            snrs,
+            np.asarray(metaconverse_bound(snrs, steps_max, n_messages), dtype=float),
+        ),
     }
 
 
-def _bounds_vs_steps(steps: np.ndarray, snr_db: float, n_messages: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def _bounds_vs_steps(
+    steps: np.ndarray, snr_db: float, n_messages: int
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     from effcomm.limits import bound_labels, fano_bound, metaconverse_bound
 
     labels = bound_labels()
     return {
         labels["fano"]: (steps, np.asarray(fano_bound(snr_db, steps, n_messages), dtype=float)),
-        labels["metaconverse"]: (steps, np.asarray(metaconverse_bound(snr_db, steps, n_messages), dtype=float)),
+        labels["metaconverse"]: (
+            steps,
+            np.asarray(metaconverse_bound(snr_db, steps, n_messages), dtype=float),
+        ),
     }
 
 
@@ -171,11 +200,23 @@ def make_curves(
         "fig2_csv": atomic_write_text(out / "fig2.csv", results_csv(fig2)),
     }
     snr_axis = np.linspace(min(snrs), max(snrs), 61)
-    _plot(fig1, "snr_db", "SNR (dB)", f"Fig. 1: P(fail), steps_max = {fig1_steps}, {episodes:,} episodes",
-          _bounds_vs_snr(snr_axis, fig1_steps, n_messages), out / "fig1.png")
+    _plot(
+        fig1,
+        "snr_db",
+        "SNR (dB)",
+        f"Fig. 1: P(fail), steps_max = {fig1_steps}, {episodes:,} episodes",
+        _bounds_vs_snr(snr_axis, fig1_steps, n_messages),
+        out / "fig1.png",
+    )
     steps_axis = np.arange(min(steps_list), max(steps_list) + 1)
-    _plot(fig2, "steps_max", "steps_max", f"Fig. 2: P(fail), SNR = {fig2_snr:g} dB, {episodes:,} episodes",
-          _bounds_vs_steps(steps_axis, fig2_snr, n_messages), out / "fig2.png")
+    _plot(
+        fig2,
+        "steps_max",
+        "steps_max",
+        f"Fig. 2: P(fail), SNR = {fig2_snr:g} dB, {episodes:,} episodes",
+        _bounds_vs_steps(steps_axis, fig2_snr, n_messages),
+        out / "fig2.png",
+    )
     paths["fig1_png"] = out / "fig1.png"
     paths["fig2_png"] = out / "fig2.png"
     return paths

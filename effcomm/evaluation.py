@@ -69,7 +69,7 @@ def wilson_interval(failures: int, n: int, z: float = 1.959963984540054) -> tupl
     return (lo, hi)
 
 
-StepHook = Callable[[GuideScoutGame, BatchedPolicy, np.ndarray, np.ndarray], None]
+StepHook = Callable[[GuideScoutGame, BatchedPolicy, np.ndarray, Any], None]
 
 
 def run_episodes(
@@ -123,7 +123,11 @@ def _worker(args: tuple[str, GuideScoutConfig, int, int, int]) -> EpisodeOutcome
 
 
 def _check_counts(episodes: int, seed: int, chunk_size: int, workers: int) -> None:
-    for name, value, low in (("episodes", episodes, 1), ("chunk_size", chunk_size, 1), ("workers", workers, 1)):
+    for name, value, low in (
+        ("episodes", episodes, 1),
+        ("chunk_size", chunk_size, 1),
+        ("workers", workers, 1),
+    ):
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
             raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:

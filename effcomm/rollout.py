@@ -82,7 +82,9 @@ def plot_trace(trace: Trace, config: GuideScoutConfig, title: str, path: str | P
     ax.plot(*trace.treasure, "r*", ms=14, label="treasure g")
     k = config.k
     gx, gy = trace.treasure
-    ax.add_patch(plt.Rectangle((gx - k / 2, gy - k / 2), k, k, fill=False, ls=":", ec="r", label="ξ = 1 region"))
+    ax.add_patch(
+        plt.Rectangle((gx - k / 2, gy - k / 2), k, k, fill=False, ls=":", ec="r", label="ξ = 1 region")
+    )
     if diags and "b2" in diags[0]:
         b2 = np.array([d["b2"] for d in diags])
         ax.plot(b2[:, 0], b2[:, 1], "x", color="purple", ms=4, alpha=0.6, label="belief mean b₂")

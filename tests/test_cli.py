@@ -11,8 +11,22 @@ from effcomm.cli import main
 
 def test_eval_prints_json_and_writes_file(tmp_path, capsys):
     out = tmp_path / "r.json"
-    code = main(["eval", "--policy", "hc-2phase", "--episodes", "2000", "--seed", "1", "--snr-db", "-3",
-                 "--json", str(out), "--no-progress"])
+    code = main(
+        [
+            "eval",
+            "--policy",
+            "hc-2phase",
+            "--episodes",
+            "2000",
+            "--seed",
+            "1",
+            "--snr-db",
+            "-3",
+            "--json",
+            str(out),
+            "--no-progress",
+        ]
+    )
     assert code == 0
     printed = json.loads(capsys.readouterr().out)
     assert json.loads(out.read_text()) == printed
@@ -47,8 +61,12 @@ def test_bad_input_is_one_line_exit_2(argv, capsys):
 
 
 def test_console_script_no_traceback():
-    proc = subprocess.run([sys.executable, "-m", "effcomm.cli", "eval", "--policy", "nope"], capture_output=True,
-                          text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "effcomm.cli", "eval", "--policy", "nope"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert proc.stderr.startswith("effcomm: error: unknown policy") and "Traceback" not in proc.stderr
 

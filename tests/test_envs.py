@@ -28,8 +28,17 @@ def test_defaults_are_the_papers():
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"steps_max": 0}, {"height": 0}, {"width": -3}, {"k": 0}, {"k": float("nan")}, {"snr_db": float("inf")},
-     {"snr_db": 70}, {"reward_distance": "middle"}, {"steps_max": 2.5}],
+    [
+        {"steps_max": 0},
+        {"height": 0},
+        {"width": -3},
+        {"k": 0},
+        {"k": float("nan")},
+        {"snr_db": float("inf")},
+        {"snr_db": 70},
+        {"reward_distance": "middle"},
+        {"steps_max": 2.5},
+    ],
 )
 def test_bad_config(kwargs):
     with pytest.raises(ValueError):
@@ -77,7 +86,7 @@ def test_termination_truncation_and_move_clipping():
 def test_truncation_at_steps_max():
     cfg = GuideScoutConfig(steps_max=2)
     game = _game([[0, 0]], cfg)
-    for t in range(2):
+    for _ in range(2):
         game.transmit(np.array([0j]))
         res = game.move(np.zeros((1, 2)))
     assert res.truncated[0] and not res.terminated[0]

@@ -34,8 +34,20 @@ def test_seed_changes_episodes_and_prefix_treasures_are_shared():
 def test_result_fields():
     r = failure_probability("hc-2phase", CFG, 3000, seed=0)
     d = r.to_dict()
-    for key in ("policy", "snr_db", "steps_max", "episodes", "seed", "failures", "p_fail", "ci95", "mean_steps",
-                "mean_power", "max_power", "seconds"):
+    for key in (
+        "policy",
+        "snr_db",
+        "steps_max",
+        "episodes",
+        "seed",
+        "failures",
+        "p_fail",
+        "ci95",
+        "mean_steps",
+        "mean_power",
+        "max_power",
+        "seconds",
+    ):
         assert key in d
     assert d["p_fail"] == d["failures"] / 3000
     lo, hi = d["ci95"]

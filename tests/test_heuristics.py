@@ -128,12 +128,14 @@ def test_two_phase_beats_mmse_and_power_constraint():
 
 def test_mmse_never_uses_context():
     on = failure_probability("hc-mmse", GuideScoutConfig(snr_db=-3.0), 4096, seed=3, return_outcomes=True)
-    off = failure_probability("hc-mmse", GuideScoutConfig(snr_db=-3.0, context=False), 4096, seed=3,
-                              return_outcomes=True)
+    off = failure_probability(
+        "hc-mmse", GuideScoutConfig(snr_db=-3.0, context=False), 4096, seed=3, return_outcomes=True
+    )
     np.testing.assert_array_equal(on[1].steps, off[1].steps)
     # Without ξ, HC (2 Phase) never leaves phase 1, so it is HC (MMSE) exactly.
-    two_off = failure_probability("hc-2phase", GuideScoutConfig(snr_db=-3.0, context=False), 4096, seed=3,
-                                  return_outcomes=True)
+    two_off = failure_probability(
+        "hc-2phase", GuideScoutConfig(snr_db=-3.0, context=False), 4096, seed=3, return_outcomes=True
+    )
     np.testing.assert_array_equal(two_off[1].steps, off[1].steps)
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium
 
 from effcomm.envs.config import GuideScoutConfig
@@ -16,7 +18,7 @@ from effcomm.envs.game import (
 )
 from effcomm.envs.guide_scout import GuideScoutEnv
 
-ENV_IDS = {
+ENV_IDS: dict[str, dict[str, Any]] = {
     # The paper's setting (Sec. V): 512×512, k = 32, steps_max = 45, SNR 0 dB.
     "effcomm/GuideScout-v0": {},
     # The paper's no-context ablation (the scout does not observe ξ).

@@ -166,7 +166,7 @@ class GuideScoutGame:
     def from_seed(
         cls, config: GuideScoutConfig, seed: int, start: int, stop: int, compute_reward: bool = True
     ) -> GuideScoutGame:
-        """Episodes ``start … stop-1`` of ``seed`` (``start`` on a block boundary), as the evaluator plays them.
+        """Episodes ``start … stop-1`` of ``seed`` (``start`` on a block boundary), as the evaluator has them.
 
         :param config: parameters.
         :param seed: run seed.
@@ -224,8 +224,7 @@ class GuideScoutGame:
         eps = self.noise.draw(self.ids)
         self.last_eps = eps
         sd = self.channel.noise_std_per_axis
-        mhat = m + sd * eps[:, 0]
-        mhat.imag += sd * eps[:, 1]
+        mhat = m + (sd * eps[:, 0] + 1j * (sd * eps[:, 1]))
         self.mhat = mhat
         self._turn = 1
         return mhat
@@ -236,7 +235,7 @@ class GuideScoutGame:
             raise RuntimeError("scout_observation() needs transmit() first")
         return ScoutObservation(self.mhat, self.px, self.py, self.xi)
 
-    def move(self, a: np.ndarray) -> StepResult:
+    def move(self, a: np.ndarray | tuple[np.ndarray, np.ndarray]) -> StepResult:
         """Apply the scout's actions, clipped to ``[-k, k]²``; the position is clipped to the world.
 
         :param a: actions ``(n_running, 2)`` (or a tuple ``(a_x, a_y)`` of ``(n_running,)`` arrays).

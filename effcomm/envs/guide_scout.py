@@ -45,7 +45,7 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             config = config.replace(**kwargs)
         self.config = config
         h, w = float(config.height), float(config.width)
-        self.observation_space = spaces.Dict(
+        self.observation_space = spaces.Dict(  # type: ignore[assignment]
             {
                 "guide": spaces.Box(
                     low=np.zeros(4, dtype=np.float32),

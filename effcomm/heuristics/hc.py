@@ -92,8 +92,19 @@ class HeuristicTwoPhase:
     """
 
     name = "hc-2phase"
-    _STATE = ("b2x", "b2y", "b1x", "b1y", "lam", "wx", "wy", "d_nominal", "d_used", "guide_phase2",
-              "scout_phase2")
+    _STATE = (
+        "b2x",
+        "b2y",
+        "b1x",
+        "b1y",
+        "lam",
+        "wx",
+        "wy",
+        "d_nominal",
+        "d_used",
+        "guide_phase2",
+        "scout_phase2",
+    )
 
     def __init__(self, options: HCOptions | None = None) -> None:
         self.options = options or HCOptions()
@@ -127,7 +138,7 @@ class HeuristicTwoPhase:
         uy = obs.gy - obs.py
         phase2 = self.guide_phase2
         if self.options.two_phase and self.config.context and self.t > 0:
-            # ξ, which the guide computes from o₁; without context the scout cannot switch, so neither does it.
+            # ξ, computed by the guide from o₁; without context the scout cannot switch, nor does the guide.
             phase2 |= linf(ux, uy) <= self.config.k / 2.0
         d_nom = self._phase1_gain(obs.px, obs.py)
         if self.options.two_phase and phase2.any():
