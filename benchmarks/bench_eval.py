@@ -23,7 +23,7 @@ def main() -> None:
     ap.add_argument("--snr-db", type=float, default=0.0)
     ap.add_argument("--steps-max", type=int, default=45)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--chunk-size", type=int, default=16384)
+    ap.add_argument("--chunk-size", type=int, default=65536)
     args = ap.parse_args()
     cfg = GuideScoutConfig(snr_db=args.snr_db, steps_max=args.steps_max)
     for spec in args.policy:

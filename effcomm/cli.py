@@ -84,7 +84,7 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE", help="also write the result to FILE (atomically)")
     p.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
     p.add_argument(
-        "--chunk-size", type=_positive_int, default=16384, help="episodes per chunk (whole blocks of 4096)"
+        "--chunk-size", type=_positive_int, default=65536, help="episodes per chunk (whole blocks of 4096)"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 

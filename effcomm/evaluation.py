@@ -24,7 +24,9 @@ from effcomm.envs.streams import BLOCK
 from effcomm.policies import BatchedPolicy, make_policy
 
 DEFAULT_EPISODES = 1_000_000
-DEFAULT_CHUNK = 16384
+DEFAULT_CHUNK = 65536
+#: Finished episodes are dropped from the working arrays once they are this fraction of the rows.
+DROP_FRACTION = 0.2
 
 
 @dataclass
@@ -102,10 +104,10 @@ def run_episodes(
         game.move(a)
         if on_step is not None:
             on_step(game, policy, m, a)
-        keep = game.drop_finished()
+        keep = game.drop_finished(DROP_FRACTION)
+        if game.n_live == 0:
+            break
         if keep is not None:
-            if game.n_running == 0:
-                break
             policy.keep(keep)
     return game.outcomes
 

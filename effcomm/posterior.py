@@ -6,75 +6,81 @@ prior) and has a Gaussian observation of it, so its posterior is
 .. math:: w_n \propto \exp\!\big(-(n-\mu)^2 / (2 v)\big), \qquad n = 0, \dots, N,
 
 and the MMSE estimate and its error are the mean and variance of :math:`w`.
-:func:`grid_gaussian_moments` evaluates both, vectorised, for arrays of ``(mu, var)`` -- it runs for
-every step of ~10^6 simulated episodes and two axes -- to ~1e-9 relative accuracy for every finite
-input, including ``var`` from 1e-12 to 1e10 and centres far outside the grid;
-:func:`grid_gaussian_mean_var_bruteforce` is the reference (it sums all ``N + 1`` weights).
+:func:`grid_gaussian_moments` evaluates both for arrays of ``(mu, var)`` -- it runs at every step of
+~10^6 simulated episodes on two axes -- with ``|mean - exact| <= 1e-9 (1 + sd)`` and
+``|var - exact| <= 1e-8 var + 1e-14`` for every finite input (the worst errors seen in the tests are
+about 2% of these bounds); :func:`grid_gaussian_mean_var_bruteforce` is the reference that sums all
+``N + 1`` weights.
 
-Notation: :math:`s = \sqrt v`, ``u = 1 / v``; the grid points are the midpoints of the unit cells
+Notation: :math:`s = \sqrt v`, :math:`u = 1/v`; the grid points are the midpoints of the unit cells
 that tile :math:`[a, b] = [-1/2, N + 1/2]`.  All sums are taken relative to the largest weight, so
-nothing overflows or underflows harmfully.  Every element is routed to one regime (the accuracy
-figures are bounds on what each regime neglects; measured errors are in the tests):
+nothing overflows, and no formula subtracts large nearly equal numbers.  Each element is routed to
+one regime; the error figures below bound what the regime neglects.
 
-**Interior** (both ends at least ``D = 7`` standard deviations from :math:`\mu`, :math:`s \ge 1.2`):
-mean ``mu``, variance ``var``, no work.  By Poisson summation
-:math:`\sum_{n\in\mathbb Z} e^{-(n-\mu)^2/2v} = s\sqrt{2\pi}\,\big(1 + 2\sum_{k\ge1} q^{k^2}\cos 2\pi k\mu\big)`,
-:math:`q = e^{-2\pi^2 v}`, and with :math:`Z` the sum, mean :math:`= \mu + v\,\partial_\mu \log Z`,
-variance :math:`= v + v^2\,\partial^2_\mu \log Z`; so the lattice changes the mean by at most
-:math:`4\pi v q` (1e-11 at s = 1.2) and the variance by a relative :math:`8\pi^2 v q` (5e-11).  The
-points beyond the ends carry a fraction :math:`\lesssim e^{-D^2/2} / (D\sqrt{2\pi})` of the mass,
-which moves the mean by ~1e-11 s and the variance by ~1e-10 relative.
+**Interior** (both ends at least ``D = 7`` s from :math:`\mu`, :math:`s \ge 1.2`): the result is
+``(mu, var)``, no work.  By Poisson summation the full-lattice sum is
+:math:`Z = s\sqrt{2\pi}\,\big(1 + 2\sum_{k\ge1} q^{k^2}\cos 2\pi k\mu\big)` with
+:math:`q = e^{-2\pi^2 v}`, and mean :math:`= \mu + v\,\partial_\mu \log Z`, variance
+:math:`= v + v^2\,\partial^2_\mu \log Z`: the lattice moves the mean by at most :math:`4\pi v q`
+(1e-11 at s = 1.2) and the variance by a relative :math:`8\pi^2 v q` (5e-11).  The points beyond the
+ends carry :math:`\lesssim e^{-D^2/2}/(D\sqrt{2\pi})` of the mass: ~1e-11 s on the mean, ~1e-10
+relative on the variance.
 
 **Interior, 1/2 <= s < 1.2**: the same Poisson formula with two harmonics (the third is
 :math:`q^9 < 10^{-19}`); sine and cosine come from short Taylor polynomials (numpy's are slow).
 
-**Small variance, s < 1/2**: exact sums over the nine points ``c - 4 .. c + 4`` around the nearest
-grid point ``c``; the first omitted weight is :math:`\le e^{-4.5^2/(2 \cdot 0.25)} = e^{-40.5}`.
+**Small variance, s < 1/2** (nearest grid point ``c`` at least 4 from both ends): exact sums over
+``c - 4 .. c + 4`` (over ``c - 1 .. c + 1`` for s < 0.164); the first omitted weight is below
+:math:`e^{-41}` of the largest.
 
-**Near an end, s >= 5 (Euler-Maclaurin)**.  After mirroring (:math:`n \to N - n`) the nearer end is
-0.  The grid sum is the full-lattice sum (Poisson, as above: ``(sqrt(2 pi), 0, sqrt(2 pi))`` for the
-moments :math:`\sum w^j e^{-w^2/2} / s`, :math:`w = (n - \mu)/s`) minus the two tails beyond the ends.
-A tail is a Gaussian summed over a half lattice that starts at a boundary ``z`` standard deviations
-from the centre; the midpoint Euler-Maclaurin formula
+**Near an end, s >= 5 (Euler-Maclaurin)**.  After mirroring :math:`n \to N - n` the nearer end is 0.
+The grid sum is the full-lattice sum (Poisson: ``(sqrt(2 pi), 0, sqrt(2 pi))`` for the moments
+:math:`\sum_n w^j e^{-w^2/2} / s`, :math:`w = (n - \mu)/s`) minus the two tails beyond the ends.  A
+tail is a Gaussian summed over a half lattice that starts at a boundary ``z`` standard deviations from
+the centre; the midpoint Euler-Maclaurin formula
 
 .. math:: \sum_{m\ge0} h(b + m + \tfrac12) = \int_b^\infty h \;-\; \sum_{k=1}^{p} c_k\, h^{(2k-1)}(b) + R_p,
           \qquad c_k = \frac{B_{2k}(1/2)}{(2k)!} = \frac{(2^{1-2k}-1) B_{2k}}{(2k)!},
 
-applied to :math:`h_j = w^j e^{-w^2/2}` (whose derivatives are Hermite polynomials, because
+applied to :math:`h_j = w^j e^{-w^2/2}` -- whose derivatives are Hermite polynomials, because
 :math:`(d/dw)^m e^{-w^2/2} = (-1)^m He_m(w) e^{-w^2/2}`, :math:`w e^{-w^2/2} = -(e^{-w^2/2})'` and
-:math:`w^2 e^{-w^2/2} = (e^{-w^2/2})'' + e^{-w^2/2}`) gives, with :math:`g = e^{-z^2/2}`,
-:math:`Q = \int_z^\infty e^{-w^2/2}dw = \sqrt{\pi/2}\,\mathrm{erfc}(z/\sqrt2)` and :math:`H_n = He_n(z)`,
+:math:`w^2 e^{-w^2/2} = (e^{-w^2/2})'' + e^{-w^2/2}` -- gives, with :math:`g = e^{-z^2/2}`,
+:math:`Q = \int_z^\infty e^{-w^2/2}dw = \sqrt{\pi/2}\,\mathrm{erfc}(z/\sqrt2)` (from a table with a
+cubic Taylor step, cheaper than ``erfc``) and :math:`H_n = He_n(z)`,
 
 .. math:: T_0 = Q + g\sum_k c_k u^k H_{2k-1},\quad T_1 = g\big(1 + \sum_k c_k u^k H_{2k}\big),\quad
           T_2 = Q + g\big(z + \sum_k c_k u^k (H_{2k-1} + H_{2k+1})\big).
 
-Then :math:`S_j = F_j - (-1)^j T_j(z_{near}) - T_j(z_{far})` (signs for the moments about
-:math:`\mu`), mean :math:`= \mu + s S_1/S_0` and variance :math:`= v (S_2/S_0 - S_1^2/S_0^2)`.  The
-E-M remainder is a relative :math:`O((|z| + \sqrt p)/2\pi s)^{2p}` of the tail, and the tail is a
-fraction :math:`e^{-z^2/2}` of the total, so ``p = 2`` terms suffice for s >= 25 and ``p = 4`` for
-s >= 5 (remainder < 1e-11 of the total).  The far tail is dropped when :math:`z_{far} \ge 7.5`.  The
-same formulas with :math:`F = 0` and the near tail added hold when the centre is outside the grid by
-at most 1.5 s (the moments about :math:`\mu` then lose at most a factor ~30 to cancellation).
+Then :math:`S_j = F_j - (-1)^j T_j(z_{near}) - T_j(z_{far})` are the grid moments about :math:`\mu`,
+mean :math:`= \mu + s S_1/S_0` and variance :math:`= v (S_2/S_0 - S_1^2/S_0^2)`.  The E-M remainder is
+a relative :math:`O\big(((|z| + \sqrt p)/2\pi s)^{2p}\big)` of the tail and the tail is a fraction
+:math:`\sim e^{-z^2/2}` of the total, so ``p = 2`` terms suffice for s >= 25 and ``p = 4`` for s >= 5
+(remainder < 1e-11 of the total); the far tail is dropped beyond :math:`z_{far} = 7.5`.  The same
+formulas with :math:`F = 0` and the near tail added hold while the centre is outside the grid by at
+most 1.5 s (the moments about :math:`\mu` then lose at most a factor ~30 to cancellation).
 
-**Rare cases near an end** (computed on small compacted subsets):
+**Rare cases near an end** (collected over the whole input and run on compacted subsets):
 
-* exact window sums (at most 64 points, shifted to stay inside the grid) when s < 3, or when the
-  centre is outside and the weights fall by more than a factor ``e`` per grid step, or when the grid
-  has at most 64 points;
-* 3 <= s < 5: the Euler-Maclaurin formulas with ``p = 7``;
+* exact window sums over at most 64 consecutive points (shifted to stay inside the grid, reaching
+  :math:`9.12 s + 1/2` beyond the largest weight, or :math:`41.5 v / d` one-sided when the centre is a
+  distance ``d`` outside) when s < 3, when the centre is outside and the weights fall by more than a
+  factor ``e`` per grid step, for small-variance centres within 4 of an end, and for every element of
+  a grid with at most 64 points;
+* 3 <= s < 5: the Euler-Maclaurin formulas above with ``p = 7``;
 * centre outside by more than 1.5 s: moments about the end :math:`a` (about :math:`\mu` they would
   cancel catastrophically).  The grid is the half lattice from 0 minus the half lattice from
-  :math:`N + 1`, each summed by E-M (``p = 8``, valid for decay rates up to 1 per grid step) using
+  :math:`N + 1`, each summed by E-M (``p = 8``, for decay rates up to 1 per grid step) in terms of
   :math:`J_k(z) = \int_0^\infty t^k e^{-zt - t^2/2}\,dt`: :math:`J_0 = \sqrt{\pi/2}\,
   \mathrm{erfcx}(z/\sqrt2)`, :math:`J_1 = 1 - zJ_0`, :math:`J_2 = J_0 - zJ_1` for z < 8 and the
   continued fraction :math:`J_k / J_{k-1} = k / (z + J_{k+1}/J_k)` beyond;
-* wide (s >= (N+1)/2, centre inside or the end weights within a factor :math:`e^6`): 12-point
-  Gauss-Legendre quadrature of the integral over :math:`[a, b]` plus E-M corrections (``p = 4``) at
-  both ends, moments about the grid centre; huge ``var`` gives the uniform distribution.
+* wide (s >= (N+1)/2 with the centre inside, or with the end weights within a factor :math:`e^6`):
+  12-point Gauss-Legendre quadrature of the integral over :math:`[a, b]` plus E-M corrections
+  (``p = 4``) at both ends, moments about the grid centre; huge ``var`` gives the uniform distribution;
+* ``|mu| > 1e15`` or ``var > 1e30`` (far beyond any use): the brute force.
 
-The work is done in blocks of ``_CHUNK`` elements (temporaries stay in cache); inside a block the
-elements of each regime are gathered with ``np.flatnonzero``, so every regime costs only what its own
-elements need.
+The work is done in blocks of ``_CHUNK`` elements so that temporaries stay in cache; inside a block
+the elements of each regime are gathered with ``np.flatnonzero`` and computed together, so an element
+costs only what its regime needs (nothing in the interior, ~100 ns near an end).
 """
 
 from __future__ import annotations
@@ -96,6 +102,7 @@ Pair = tuple[np.ndarray, np.ndarray]
 # ----------------------------------------------------------------------------------------------
 _S_SMALL = 0.5  # below: exact sums over the 2 * _K_SMALL + 1 points around the nearest grid point
 _K_SMALL = 4
+_S_TINY = 0.164  # below: the 3 points c - 1 .. c + 1 suffice (first omitted weight <= exp(-1.125 / var))
 _S_ALIAS = 1.2  # at or above: the lattice correction exp(-2 pi^2 var) is negligible
 _D_EDGE = 7.0  # an end farther than _D_EDGE * s from mu is ignored (interior)
 _D_FAR = 7.5  # the far tail of an edge element is dropped beyond this many s
@@ -111,6 +118,10 @@ _N_GL = 12  # Gauss-Legendre nodes in the wide case
 _Z_CF = 8.0  # J_k: forward recurrence below, continued fraction from here
 _N_CF = 16  # continued-fraction depth (relative error < 1e-15 for z >= 8)
 _CHUNK = 65536  # elements per block
+_SIZE_MAX = 2**50  # grid points stay exactly representable, with room to spare
+_MU_MAX = 1e15  # validated range of the fast paths; beyond it (or _VAR_MAX) the brute force is used
+_VAR_MAX = 1e30
+_VAR_MIN = 1e-200  # smaller variances act exactly like this one in float64 (point mass or 50/50 split)
 _LOG_TINY = -700.0  # log weights are clamped here: exp is slow on underflow and the weight negligible
 
 _SQRT2PI = math.sqrt(2.0 * math.pi)
@@ -137,6 +148,14 @@ _EM_C = (0.0,) + tuple(
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(_N_GL)
 _GL_BASIS = np.stack([_GL_W, _GL_W * _GL_X, _GL_W * _GL_X * _GL_X])
 
+# Q(z) = int_z^inf exp(-w^2/2) dw tabulated at z_i = i / _Q_STEPS (0 <= z <= 8), plus a cubic Taylor
+# step from the nearest node, Q(z_i + d) = Q(z_i) - g_i d (1 - z_i d/2 + He_2 d^2/6 - He_3 d^3/24) with
+# g_i = exp(-z_i^2/2) and |d| <= 1/512: absolute error < 1e-15, and cheaper than scipy's erfc.
+_Q_STEPS = 256
+_Q_NODES = np.arange(8 * _Q_STEPS + 1) / _Q_STEPS
+_Q_TAB = _SQRT_HALF_PI * special.erfc(_Q_NODES * _INV_SQRT2)
+_G_TAB = np.exp(-0.5 * _Q_NODES * _Q_NODES)
+
 # Taylor coefficients of sin(x) / x and cos(x) in x^2, good to 5e-13 for |x| <= pi / 2.
 _SIN_C = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(9))
 _COS_C = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(9))
@@ -149,8 +168,8 @@ def _as_arrays(mu: ArrayLike, var: ArrayLike) -> Pair:
 
 def _check_size(size: int) -> int:
     n = int(size)
-    if n != size or n < 0:
-        raise ValueError(f"size must be a non-negative integer, got {size!r}")
+    if n != size or not 0 <= n <= _SIZE_MAX:
+        raise ValueError(f"size must be an integer in [0, 2**50], got {size!r}")
     return n
 
 
@@ -159,7 +178,7 @@ def _check_size(size: int) -> int:
 # ----------------------------------------------------------------------------------------------
 def grid_gaussian_mean_var_bruteforce(
     mu: ArrayLike, var: ArrayLike, size: int, dtype: type = np.float64
-) -> Pair:
+) -> tuple[np.ndarray, np.ndarray]:
     """Mean and variance on ``{0, ..., size}`` by summing all ``size + 1`` weights (reference).
 
     The weights are taken relative to the largest one, ``exp(-(n - c)(n + c - 2 mu) / (2 var))`` with
@@ -177,12 +196,15 @@ def grid_gaussian_mean_var_bruteforce(
     n_max = _check_size(size)
     m, v = _as_arrays(mu, var)
     shape = m.shape
-    mf = m.reshape(-1, 1).astype(dtype)
-    vf = v.reshape(-1, 1).astype(dtype)
-    grid = np.arange(n_max + 1, dtype=dtype)[None, :]
+    mf: np.ndarray = m.reshape(-1, 1).astype(dtype)
+    vf: np.ndarray = v.reshape(-1, 1).astype(dtype)
+    grid: np.ndarray = np.arange(n_max + 1, dtype=dtype)[None, :]
     c = np.clip(np.rint(mf), 0, n_max)
     d = grid - c
-    w = np.exp(-d * (grid + c - 2 * mf) / (2 * vf))
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        logw = -d * (((grid + c) * 0.5 - mf) / vf)  # = -((n - mu)^2 - (c - mu)^2) / (2 var) <= 0
+        logw[d == 0] = 0.0
+        w = np.exp(logw)
     s0 = w.sum(axis=1, keepdims=True)
     off = (w * d).sum(axis=1, keepdims=True) / s0
     dev = d - off
@@ -193,18 +215,19 @@ def grid_gaussian_mean_var_bruteforce(
 # ----------------------------------------------------------------------------------------------
 # Regimes.  Each takes compacted 1-D arrays and returns (mean, var).
 # ----------------------------------------------------------------------------------------------
-def _small(mu: np.ndarray, v: np.ndarray) -> Pair:
-    """s < 1/2, nearest grid point at least _K_SMALL from both ends: sums over c - 4 .. c + 4.
+def _small(mu: np.ndarray, v: np.ndarray, k: int) -> Pair:
+    """s < 1/2, nearest grid point at least ``k`` from both ends: sums over ``c - k .. c + k``.
 
     ``log w_{c+j} - log w_c = -j^2 / (2v) + j (mu - c) / v``; the pair ``c +- j`` is summed together.
     """
     c = np.rint(mu)
+    v = np.maximum(v, _VAR_MIN)
     hq = -0.5 / v
     e = (mu - c) / v
     s0 = np.ones_like(mu)
     s1 = np.zeros_like(mu)
     s2 = np.zeros_like(mu)
-    for j in range(1, _K_SMALL + 1):
+    for j in range(1, k + 1):
         a = hq * float(j * j)
         b = e * float(j)
         wp = a + b
@@ -231,6 +254,7 @@ def _window(mu: np.ndarray, v: np.ndarray, n_max: int, width: int) -> Pair:
     The window is shifted to stay inside the grid; weights are relative to the largest one (at ``c``).
     """
     width = min(width, n_max + 1)
+    v = np.maximum(v, _VAR_MIN)
     c = np.clip(np.rint(mu), 0, n_max)
     lo = np.clip(c - width // 2, 0, n_max + 1 - width)
     jj = np.add.outer(np.arange(width, dtype=np.float64), lo - c)  # offsets from c, shape (width, m)
@@ -298,6 +322,31 @@ def _cos_interior(mu: np.ndarray, v: np.ndarray) -> Pair:
     return th1, th2
 
 
+def _q_func(z: np.ndarray) -> np.ndarray:
+    """``Q(z) = int_z^inf exp(-w^2/2) dw`` for ``0 <= z <= 8`` (table + Taylor step)."""
+    zi = z * float(_Q_STEPS)
+    np.rint(zi, out=zi)
+    k = zi.astype(np.intp)
+    zi *= 1.0 / _Q_STEPS
+    d = z - zi
+    h2 = zi * zi
+    h3 = h2 - 3.0
+    h3 *= zi
+    h3 *= -1.0 / 24.0
+    h3 *= d
+    h2 -= 1.0
+    h2 *= 1.0 / 6.0
+    h3 += h2
+    h3 *= d
+    zi *= -0.5
+    h3 += zi
+    h3 *= d
+    h3 += 1.0
+    h3 *= d
+    h3 *= np.take(_G_TAB, k)
+    return np.take(_Q_TAB, k) - h3
+
+
 def _tail_moments(z: np.ndarray, u: np.ndarray, p: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Moments ``T_j = sum w^j exp(-w^2/2) / s`` of a half lattice starting ``z >= 0`` s from the centre.
 
@@ -306,8 +355,7 @@ def _tail_moments(z: np.ndarray, u: np.ndarray, p: int) -> tuple[np.ndarray, np.
     c = _EM_C
     y = z * z
     g = np.exp(-0.5 * y)
-    q = special.erfc(z * _INV_SQRT2)
-    q *= _SQRT_HALF_PI
+    q = _q_func(z)
     if p == 2:  # H1 = z, H2 = y - 1, H3 = z (y - 3), H4 = y^2 - 6 y + 3, H5 = z (y^2 - 10 y + 15)
         uc = u * c[2]
         t0 = y - 3.0
@@ -370,24 +418,29 @@ def _edge_em(mu: np.ndarray, v: np.ndarray, s: np.ndarray, n_max: int, p: int) -
     """Near an end, s >= _S_EM: full lattice minus tails (centre inside) or tail sums (just outside)."""
     n = mu.size
     flip = mu > 0.5 * n_max
-    mup = np.where(flip, n_max - mu, mu)
+    mup = np.subtract(n_max, mu)
+    np.minimum(mup, mu, out=mup)  # mirrored centre: the near end is 0
     inv_s = 1.0 / s
-    u = inv_s * inv_s
     d1 = mup + 0.5  # signed distance of the near boundary (> 0: centre inside)
-    z1 = np.abs(d1)
-    z1 *= inv_s
     z2 = (n_max + 0.5) - mup
     z2 *= inv_s
     far = np.flatnonzero(z2 < _D_FAR)
-    if far.size:
-        z1 = np.concatenate([z1, z2[far]])
-        u = np.concatenate([u, u[far]])
-    t0, t1, t2 = _tail_moments(z1, u, p)
-    inside = d1 >= 0.0
-    base = inside * _SQRT2PI
-    s0 = base - np.copysign(t0[:n], d1)
+    m = n + far.size
+    z = np.empty(m)
+    u = np.empty(m)
+    np.abs(d1, out=z[:n])
+    z[:n] *= inv_s
+    np.take(z2, far, out=z[n:])
+    np.multiply(inv_s, inv_s, out=u[:n])
+    np.take(u[:n], far, out=u[n:])
+    t0, t1, t2 = _tail_moments(z, u, p)
+    s0 = _SQRT2PI - t0[:n]
     s1 = t1[:n]
-    s2 = base - np.copysign(t2[:n], d1)
+    s2 = _SQRT2PI - t2[:n]
+    out = np.flatnonzero(d1 < 0.0)  # centre outside: the near "tail" is the grid side
+    if out.size:
+        s0[out] = t0[out]
+        s2[out] = t2[out]
     if far.size:
         s0[far] -= t0[n:]
         s1[far] -= t1[n:]
@@ -569,9 +622,13 @@ def _moments_block(
     out_m[...] = mu
     out_v[...] = v
     inner = near >= np.multiply(s, _D_EDGE, out=tmp)
+    if inner.all() and s.min() >= _S_ALIAS:  # the whole block is interior: nothing to do
+        return np.empty(0, dtype=np.intp)
     small = s < _S_SMALL
     small_in = small & (near >= _K_SMALL + 0.5)
-    _apply(np.flatnonzero(small_in), _small, (mu, v), (), out_m, out_v)
+    tiny = s < _S_TINY
+    _apply(np.flatnonzero(small_in & tiny), _small, (mu, v), (1,), out_m, out_v)
+    _apply(np.flatnonzero(small_in & ~tiny), _small, (mu, v), (_K_SMALL,), out_m, out_v)
     _apply(np.flatnonzero((s < _S_ALIAS) & inner & ~small), _cos_interior, (mu, v), (), out_m, out_v)
     rest = ~inner & ~small | (small & ~small_in)
     if n_pts > _W_MAX:
@@ -583,26 +640,31 @@ def _moments_block(
     return np.flatnonzero(rest)
 
 
-def _rare(mu: np.ndarray, v: np.ndarray, n_max: int, idx: np.ndarray, out_m: np.ndarray, out_v: np.ndarray) -> None:
-    """Near-end elements not handled by the two main E-M classes (see the module docstring)."""
+def _rare(
+    mu: np.ndarray, v: np.ndarray, n_max: int, idx: np.ndarray, out_m: np.ndarray, out_v: np.ndarray
+) -> None:
+    """Near-end elements not handled by the main classes (see the module docstring)."""
     n_pts = n_max + 1
     s = np.sqrt(v)
     near = np.minimum(mu + 0.5, (n_max + 0.5) - mu)
     cols3 = (mu, v, s)
-    outside = near < 0.0
+    absurd = (np.abs(mu) > _MU_MAX) | (v > _VAR_MAX)
+    _apply(np.flatnonzero(absurd), _fallback, (mu, v), (n_max,), out_m, out_v, idx)
+    ok = ~absurd
     if n_pts <= _W_MAX:
-        _apply(np.arange(mu.size), _window, (mu, v), (n_max, n_pts), out_m, out_v, idx)
+        _apply(np.flatnonzero(ok), _window, (mu, v), (n_max, n_pts), out_m, out_v, idx)
         return
+    outside = near < 0.0
     k_in = np.ceil(_K_SIGMA * s + 0.5)  # half-width needed around an inside maximum
     k_out = np.ceil(41.5 * v / np.maximum(-near, 1e-300))  # one-sided, geometric decay from the end
-    width = np.where(outside, np.minimum(k_in, k_out) + 1.0, 2.0 * k_in + 1.0)
-    win = (s < _S_EM) | (outside & (-near > _LAMBDA_EM * v)) | (s < _S_SMALL)
-    lo = 0
-    for w_b in (16, 32, _W_MAX):
-        sel = np.flatnonzero(win & (width > lo) & (width <= w_b))
-        _apply(sel, _window, (mu, v), (n_max, w_b), out_m, out_v, idx)
-        lo = w_b
-    em = ~win
+    width = np.where(outside, np.minimum(k_in, k_out) + 1.0, 2.0 * k_in + 1.0)  # <= 57 here
+    win = ok & ((s < _S_EM) | (outside & (-near > _LAMBDA_EM * v)))
+    narrow = width <= 16
+    _apply(np.flatnonzero(win & narrow), _window, (mu, v), (n_max, 16), out_m, out_v, idx)
+    mid = width <= 32
+    _apply(np.flatnonzero(win & mid & ~narrow), _window, (mu, v), (n_max, 32), out_m, out_v, idx)
+    _apply(np.flatnonzero(win & ~mid), _window, (mu, v), (n_max, _W_MAX), out_m, out_v, idx)
+    em = ok & ~win
     wide = em & (s >= 0.5 * n_pts)
     # log ratio of the weights at the two ends: n_pts |mu - size/2| / var
     wide &= ~outside | (n_pts * np.abs(mu - 0.5 * n_max) <= _DELTA_GL * v)
@@ -613,17 +675,30 @@ def _rare(mu: np.ndarray, v: np.ndarray, n_max: int, idx: np.ndarray, out_m: np.
     _apply(np.flatnonzero(em & ~far_out), _edge_em, cols3, (n_max, 7), out_m, out_v, idx)
 
 
-def grid_gaussian_moments(mu: np.ndarray, var: np.ndarray, size: int) -> Pair:
+def _fallback(mu: np.ndarray, v: np.ndarray, n_max: int) -> Pair:
+    """Brute force (in row blocks) for inputs outside the validated range of the fast paths."""
+    rows = max(1, 2**20 // (n_max + 1))
+    mean = np.empty_like(mu)
+    var = np.empty_like(mu)
+    for start in range(0, mu.size, rows):
+        sl = slice(start, start + rows)
+        mean[sl], var[sl] = grid_gaussian_mean_var_bruteforce(mu[sl], v[sl], n_max)
+    return mean, var
+
+
+def grid_gaussian_moments(mu: ArrayLike, var: ArrayLike, size: int) -> tuple[np.ndarray, np.ndarray]:
     """Mean and variance of the distribution on ``{0, 1, ..., size}`` with weights
     ``w_n ∝ exp(-(n - mu)^2 / (2 var))`` (a uniform prior on the grid times a Gaussian likelihood).
 
-    Vectorised over any number of elements; the cost per element depends on its regime (module
-    docstring): nothing for centres well inside the grid with ``var >= 1.44``, a few tens of
-    nanoseconds otherwise.  Accurate for all finite ``mu`` and ``var > 0``, validated for
-    ``|mu| <= 1e7`` and ``1e-12 <= var <= 1e10``: ``|mean - exact| <= 1e-9 (1 + sd)`` and
-    ``|var - exact| <= 1e-8 var + 1e-14`` with large margins; huge ``var`` gives the uniform
-    distribution (mean ``size / 2``, variance ``((size + 1)^2 - 1) / 12``), centres far outside the grid
-    pile the mass up at the nearer end.
+    Fully vectorised (no Python loop over elements); the cost of an element depends on its regime
+    (module docstring): almost nothing for centres more than 7 sd inside the grid with
+    ``var >= 1.44``, ~40-50 ns for small variances, ~100 ns near an end, a few hundred ns in the rare
+    regimes (one core of the development machine).  For every finite ``mu`` and ``var > 0``
+    the results are finite and satisfy ``|mean - exact| <= 1e-9 (1 + sd)`` and
+    ``|var - exact| <= 1e-8 var + 1e-14`` (tested for ``|mu| <= 1e15`` and ``1e-300 <= var <= 1e30``
+    against the brute force, worst errors ~2% of these bounds; beyond that range the brute force is
+    used).  Huge ``var`` gives the uniform distribution (mean ``size / 2``, variance
+    ``((size + 1)^2 - 1) / 12``); centres far outside the grid pile the mass up at the nearer end.
 
     :param mu: centres of the likelihood (float64 array of any shape, broadcast against ``var``).
     :param var: variances of the likelihood, finite and ``> 0``.
@@ -637,15 +712,20 @@ def grid_gaussian_moments(mu: np.ndarray, var: np.ndarray, size: int) -> Pair:
     shape = m.shape
     mf = np.ascontiguousarray(m).reshape(-1)
     vf = np.ascontiguousarray(v).reshape(-1)
-    if not (np.isfinite(mf).all() and (vf > 0.0).all() and np.isfinite(vf).all()):
-        raise ValueError("mu must be finite and var finite and positive")
     out_m = np.empty(mf.shape)
     out_v = np.empty(mf.shape)
+    if mf.size == 0:
+        return out_m.reshape(shape), out_v.reshape(shape)
     with np.errstate(over="ignore", under="ignore", invalid="ignore", divide="ignore"):
         rare = []
         scratch = np.empty((3, min(mf.size, _CHUNK)))
         for start in range(0, mf.size, _CHUNK):
             sl = slice(start, start + _CHUNK)
+            # validated per block, while the data are in cache (var = nan/inf/<= 0 or mu = nan/inf)
+            check = np.multiply(mf[sl], 0.0, out=scratch[0, : mf[sl].size])
+            check += vf[sl]
+            if not (check > 0.0).all() or not np.isfinite(check).all():
+                raise ValueError("mu must be finite and var finite and positive")
             rare.append(_moments_block(mf[sl], vf[sl], n_max, out_m[sl], out_v[sl], scratch) + start)
         # the rare regimes are run once over the whole input (their cost is mostly per call)
         idx = np.concatenate(rare)

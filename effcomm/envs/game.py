@@ -160,6 +160,8 @@ class GuideScoutGame:
         self._power_max = np.zeros(n)
         self._done = np.zeros(n, dtype=bool)
         self._terminated = np.zeros(n, dtype=bool)
+        self._finished = np.zeros(n, dtype=bool)  # rows whose outcome is recorded but not yet dropped
+        self._n_finished = 0
         self._turn = 0  # 0: guide's turn, 1: scout's turn
 
     @classmethod
@@ -179,7 +181,13 @@ class GuideScoutGame:
 
     @property
     def n_running(self) -> int:
+        """Rows in the working arrays (episodes still running, plus finished ones not yet dropped)."""
         return int(self.ids.shape[0])
+
+    @property
+    def n_live(self) -> int:
+        """Episodes still running."""
+        return self.n_running - self._n_finished
 
     @property
     def p(self) -> np.ndarray:
@@ -221,10 +229,19 @@ class GuideScoutGame:
             power = m.real * m.real + m.imag * m.imag
         self._power_sum += power
         np.maximum(self._power_max, power, out=self._power_max)
-        eps = self.noise.draw(self.ids)
+        if self._n_finished:
+            # Finished rows awaiting a drop get zero noise; the stream is drawn for live episodes only,
+            # so it does not depend on when rows are dropped.
+            live = np.flatnonzero(~self._finished)
+            eps = np.zeros((self.n_running, 2))
+            eps[live] = self.noise.draw(self.ids[live])
+        else:
+            eps = self.noise.draw(self.ids)
         self.last_eps = eps
         sd = self.channel.noise_std_per_axis
-        mhat = m + (sd * eps[:, 0] + 1j * (sd * eps[:, 1]))
+        mhat = np.empty_like(m)
+        mhat.real = m.real + sd * eps[:, 0]
+        mhat.imag = m.imag + sd * eps[:, 1]
         self.mhat = mhat
         self._turn = 1
         return mhat
@@ -283,26 +300,33 @@ class GuideScoutGame:
         self.xi = self._context(dist_inf)
         return StepResult(reward=reward, terminated=terminated, truncated=truncated)
 
-    def drop_finished(self) -> np.ndarray | None:
-        """Record the outcomes of episodes that ended in the last :meth:`move` and drop them.
+    def drop_finished(self, min_fraction: float = 0.0) -> np.ndarray | None:
+        """Record the outcomes of episodes that ended in the last :meth:`move` and drop finished rows.
 
-        Returns the boolean ``keep`` mask over the previous running set (so a policy can drop the same
-        rows of its own state), or ``None`` if nothing ended.
+        Rows are dropped once at least ``min_fraction`` of the working rows have finished (0: at once;
+        the evaluator batches drops, since copying every array each step costs more than carrying a
+        few finished rows along). Returns the boolean ``keep`` mask over the previous rows when rows
+        were dropped (a policy drops the same rows of its own state), else ``None``.
+
+        :param min_fraction: fraction of finished rows that triggers the drop.
         """
-        done = self._done
-        if not done.any():
+        done = self._done & ~self._finished
+        if done.any():
+            ended = self.ids[done]
+            out = self.outcomes
+            out.steps[ended] = self.t
+            out.arrived[ended] = self._terminated[done]
+            out.power_sum[ended] = self._power_sum[done]
+            out.power_max[ended] = self._power_max[done]
+            self._finished |= done
+            self._n_finished = int(np.count_nonzero(self._finished))
+        n = self.n_running
+        if self._n_finished == 0 or (self._n_finished < n and self._n_finished < min_fraction * n):
             return None
-        ended = self.ids[done]
-        out = self.outcomes
-        out.steps[ended] = self.t
-        out.arrived[ended] = self._terminated[done]
-        out.power_sum[ended] = self._power_sum[done]
-        out.power_max[ended] = self._power_max[done]
-        keep = ~done
-        if not keep.any():
-            self.ids = self.ids[:0]
-            return keep
+        keep = ~self._finished
         idx = np.flatnonzero(keep)
         for name in ("ids", "gx", "gy", "px", "py", "xi", "mhat", "_power_sum", "_power_max"):
             setattr(self, name, getattr(self, name).take(idx))
+        self._finished = np.zeros(idx.shape[0], dtype=bool)
+        self._n_finished = 0
         return keep

@@ -44,6 +44,9 @@ PowerRule = Literal["genie", "clip"]
 #: Exponent cap for the phase-2 gain recursion (the gain is capped by the power constraint anyway).
 _MAX_GAIN_EXPONENT = 300.0
 
+#: A hair below 1, so that |d·v| = 1 after rounding never exceeds the unit disk.
+_UNIT = 1.0 - 4.0 * np.finfo(np.float64).eps
+
 _GH_NODES, _GH_WEIGHTS = np.polynomial.hermite_e.hermegauss(8)
 _GH_WEIGHTS = _GH_WEIGHTS / _GH_WEIGHTS.sum()
 
@@ -148,7 +151,7 @@ class HeuristicTwoPhase:
         self.d_nominal = d_nom
         if self.options.power == "genie":
             norm_v = np.sqrt(ux * ux + uy * uy)
-            d = np.minimum(d_nom, 1.0 / np.maximum(norm_v, 1e-300))
+            d = np.minimum(d_nom, _UNIT / np.maximum(norm_v, 1e-300))
         else:
             d = d_nom
         m = np.empty(ux.shape[0], dtype=np.complex128)
@@ -218,13 +221,19 @@ class HeuristicTwoPhase:
     ) -> None:
         """b₂, b₁ = posterior moments on the grid of the Gaussian likelihood N(μ, var) (for ``rows``)."""
         h, w = self.config.height, self.config.width
+        if rows is not None:
+            mux, muy, var = mux[rows], muy[rows], var[rows]
+        if h == w:  # one call for both axes (the posterior's per-call cost is not negligible)
+            n = mux.shape[0]
+            mean, variance = grid_gaussian_moments(np.concatenate([mux, muy]), np.concatenate([var, var]), h)
+            b2x, b2y, b1x, b1y = mean[:n], mean[n:], variance[:n], variance[n:]
+        else:
+            b2x, b1x = grid_gaussian_moments(mux, var, h)
+            b2y, b1y = grid_gaussian_moments(muy, var, w)
         if rows is None:
-            self.b2x, self.b1x = grid_gaussian_moments(mux, var, h)
-            self.b2y, self.b1y = grid_gaussian_moments(muy, var, w)
-            return
-        v = var[rows]
-        self.b2x[rows], self.b1x[rows] = grid_gaussian_moments(mux[rows], v, h)
-        self.b2y[rows], self.b1y[rows] = grid_gaussian_moments(muy[rows], v, w)
+            self.b2x, self.b2y, self.b1x, self.b1y = b2x, b2y, b1x, b1y
+        else:
+            self.b2x[rows], self.b2y[rows], self.b1x[rows], self.b1y[rows] = b2x, b2y, b1x, b1y
 
 
 class HeuristicMMSE(HeuristicTwoPhase):
