@@ -93,7 +93,10 @@ class GuideScoutVecEnv(VecEnv):
         c = self.config
         block, j = divmod(index, BLOCK)
         if self._block is None or self._block[0] != block:
-            self._block = (block, draw_treasures(block_generator(self._stream_seed, block), c.height, c.width))
+            self._block = (
+                block,
+                draw_treasures(block_generator(self._stream_seed, block), c.height, c.width),
+            )
         eps = episode_generator(self._stream_seed, index).standard_normal((c.steps_max, 1, 2))
         return self._block[1][j], eps[:, 0]
 
@@ -140,7 +143,7 @@ class GuideScoutVecEnv(VecEnv):
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Select the episode stream ``seed + stream_offset`` (applied at the next :meth:`reset`)."""
         if seed is None:
-            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
+            seed = int(np.random.default_rng().integers(0, np.iinfo(np.uint32).max))
         self._seeds = [int(seed)] + [None] * (self.num_envs - 1)
         return [int(seed)] * self.num_envs
 
@@ -207,7 +210,9 @@ class GuideScoutVecEnv(VecEnv):
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         setattr(self, attr_name, value)
 
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **kwargs: Any) -> list:
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **kwargs: Any
+    ) -> list:
         raise NotImplementedError("GuideScoutVecEnv has no per-env methods")
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:

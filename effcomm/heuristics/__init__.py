@@ -8,4 +8,6 @@ from effcomm.policies import register_policy
 register_policy("hc-mmse", lambda **options: HeuristicMMSE(HCOptions(**options)))
 register_policy("hc-2phase", lambda **options: HeuristicTwoPhase(HCOptions(**options)))
 
-__all__ = ["HCOptions", "HeuristicMMSE", "HeuristicTwoPhase"]
+from effcomm.heuristics.search import HeuristicSearch  # noqa: E402  (registers hc-search)
+
+__all__ = ["HCOptions", "HeuristicMMSE", "HeuristicSearch", "HeuristicTwoPhase"]

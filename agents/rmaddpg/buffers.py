@@ -1,0 +1,157 @@
+"""Replay buffer storing the recurrent memories (b₁, b₂, h) with every transition (paper Sec. IV-B).
+
+Each transition is the paper's tuple ``(o⁽ᵗ⁾, o⁽ᵗ⁺¹⁾, a⁽ᵗ⁾, b⁽ᵗ⁾, b⁽ᵗ⁺¹⁾, r⁽ᵗ⁾, h⁽ᵗ⁾, h⁽ᵗ⁺¹⁾)`` for both
+agents; the observation carries the channel noise ε of its step (so m̂ can be recomputed for any message)
+and the joint action holds what the environment actually applied (the noisy, projected message and the
+noisy, clipped step). The memories are those computed when the transition was collected (the stored,
+possibly stale, hidden states of R-MADDPG — no burn-in or back-propagation through time).
+
+All fields of a transition live in one row of a single float32 array, so sampling a mini-batch is one
+gather; the samples are returned as views (no copies) into the gathered block.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.buffers import BaseBuffer
+from stable_baselines3.common.vec_env import VecNormalize
+
+
+class RecurrentReplaySamples(NamedTuple):
+    """A mini-batch; every field is a float32 tensor with the batch as first axis."""
+
+    guide_obs: torch.Tensor  # o₁⁽ᵗ⁾ = (p, g), (B, 4)
+    scout_obs: torch.Tensor  # (p, ξ), (B, 3)
+    noise: torch.Tensor  # ε⁽ᵗ⁾, (B, 2)
+    actions: torch.Tensor  # (m, a/k), (B, 4)
+    rewards: torch.Tensor  # (B,)
+    dones: torch.Tensor  # (B,) 1 if terminal (not a time-out, when handled)
+    next_guide_obs: torch.Tensor
+    next_scout_obs: torch.Tensor
+    next_noise: torch.Tensor
+    hidden: torch.Tensor  # (B, 3, gru) = (b₁, b₂, h) at t
+    next_hidden: torch.Tensor  # (B, 3, gru) at t+1
+
+
+class RecurrentReplayBuffer(BaseBuffer):
+    """Uniform replay over transitions with their stored memories.
+
+    :param buffer_size: maximum number of transitions (over all envs).
+    :param observation_space: the env's Dict space (``guide``, ``scout``, ``noise``).
+    :param action_space: the joint action space ``Box(-1, 1, (4,))``.
+    :param device: torch device of the samples.
+    :param n_envs: number of parallel envs.
+    :param optimize_memory_usage: not supported (must be False).
+    :param handle_timeout_termination: treat truncation as non-terminal (bootstrap through time-outs).
+    :param hidden_size: width of each memory (Table I: 64).
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Dict,
+        action_space: spaces.Box,
+        device: torch.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        hidden_size: int = 64,
+    ) -> None:
+        super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
+        if optimize_memory_usage:
+            raise ValueError("RecurrentReplayBuffer does not support optimize_memory_usage")
+        self.buffer_size = max(buffer_size // n_envs, 1)
+        self.handle_timeout_termination = handle_timeout_termination
+        self.hidden_size = hidden_size
+        self.optimize_memory_usage = False
+        self.dims = {
+            "guide_obs": 4,
+            "scout_obs": 3,
+            "noise": 2,
+            "actions": 4,
+            "rewards": 1,
+            "dones": 1,
+            "next_guide_obs": 4,
+            "next_scout_obs": 3,
+            "next_noise": 2,
+            "hidden": 3 * hidden_size,
+            "next_hidden": 3 * hidden_size,
+        }
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for name, dim in self.dims.items():
+            self.slices[name] = slice(start, start + dim)
+            start += dim
+        self.row_size = start
+        self.data = np.zeros((self.buffer_size, n_envs, self.row_size), dtype=np.float32)
+
+    def add(
+        self,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+        hidden: np.ndarray,
+        next_hidden: np.ndarray,
+    ) -> None:
+        """Store one vector step.
+
+        :param obs: observations at t (dict of ``(n_envs, ·)``).
+        :param next_obs: observations at t+1 (the terminal observation where an episode ended).
+        :param action: joint actions applied ``(n_envs, 4)``.
+        :param reward: ``(n_envs,)``.
+        :param done: ``(n_envs,)`` episode ended (terminated or truncated).
+        :param infos: per-env infos (``TimeLimit.truncated`` marks time-outs).
+        :param hidden: ``(n_envs, 3, gru)`` memories (b₁, b₂, h) at t.
+        :param next_hidden: ``(n_envs, 3, gru)`` memories at t+1.
+        """
+        row = self.data[self.pos]
+        s = self.slices
+        row[:, s["guide_obs"]] = obs["guide"]
+        row[:, s["scout_obs"]] = obs["scout"]
+        row[:, s["noise"]] = obs["noise"]
+        row[:, s["actions"]] = action
+        row[:, s["rewards"]] = np.asarray(reward).reshape(-1, 1)
+        done = np.asarray(done, dtype=np.float32)
+        if self.handle_timeout_termination:
+            timeout = np.array([info.get("TimeLimit.truncated", False) for info in infos], dtype=np.float32)
+            done = done * (1.0 - timeout)
+        row[:, s["dones"]] = done.reshape(-1, 1)
+        row[:, s["next_guide_obs"]] = next_obs["guide"]
+        row[:, s["next_scout_obs"]] = next_obs["scout"]
+        row[:, s["next_noise"]] = next_obs["noise"]
+        row[:, s["hidden"]] = np.asarray(hidden).reshape(self.n_envs, -1)
+        row[:, s["next_hidden"]] = np.asarray(next_hidden).reshape(self.n_envs, -1)
+        self.pos += 1
+        if self.pos == self.buffer_size:
+            self.full = True
+            self.pos = 0
+
+    def sample(self, batch_size: int, env: VecNormalize | None = None) -> RecurrentReplaySamples:
+        """Uniformly sample ``batch_size`` transitions (with replacement; numpy's global RNG, seeded by SB3).
+
+        :param batch_size: mini-batch size.
+        :param env: unused (no VecNormalize support).
+        """
+        upper = self.buffer_size if self.full else self.pos
+        # SB3 convention: the global numpy RNG, seeded by ``set_random_seed``.
+        flat = np.random.randint(0, upper * self.n_envs, size=batch_size)  # noqa: NPY002
+        return self._get_samples(flat)
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> RecurrentReplaySamples:  # type: ignore[override]
+        block = torch.from_numpy(self.data.reshape(-1, self.row_size)[batch_inds]).to(self.device)
+        fields = {}
+        for name, sl in self.slices.items():
+            value = block[:, sl]
+            if name in ("rewards", "dones"):
+                value = value[:, 0]
+            elif name in ("hidden", "next_hidden"):
+                value = value.reshape(-1, 3, self.hidden_size)
+            fields[name] = value
+        return RecurrentReplaySamples(**fields)

@@ -1,0 +1,377 @@
+"""R-MADDPG networks: recurrent guide and scout actors, a differentiable channel, a recurrent critic.
+
+Shapes follow Table I: every network is ``Linear 64 → Linear 64 → GRUCell 64`` with leaky-ReLU hidden
+activations, followed by a linear head; the actors' heads end in ``tanh``.
+
+* Guide actor π_θ1(o₁, b₁): o₁ = (p, g), normalized inside the network by the world size (plus the
+  displacement g − p in world and step units, a fixed function of o₁); its two tanh outputs are mapped
+  smoothly into the unit disk (|m| ≤ 1, the per-use power constraint of Sec. III).
+* Channel: :class:`effcomm.torch_channel.AWGNChannelLayer`, ``m̂ = P(m) + (σ_z/√2)·ε`` with the
+  environment's ε (``obs["noise"]``), so that gradients flow from the scout back into the guide (Eq. 13).
+* Scout actor π_θ2(o₂, b₂): o₂ = (Re m̂, Im m̂, p normalized, ξ) — structurally never g; with
+  ``context=False`` ξ is not an input (the paper's ablation). Its tanh output is ``a/k``, i.e. the step
+  ``a ∈ [−k, k]²`` in units of k (the env's action convention).
+* Critic Q_φ(s, m, a, h) (Eq. 12): the full state (p, g, the same displacement features, ξ) and both
+  agents' actions, with its own GRU memory h.
+
+Hidden states are ``(n, gru_size)`` tensors; a GRU step returns the new state, which is also the input of
+the head (the GRU output *is* its state).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+from torch.nn import functional as F
+
+from effcomm.torch_channel import AWGNChannelLayer
+
+
+class RecurrentNet(nn.Module):
+    """``Linear → LReLU → Linear → LReLU → GRUCell → Linear (→ tanh)`` (Table I).
+
+    :param in_dim: input features.
+    :param out_dim: outputs of the head.
+    :param net_arch: widths of the feed-forward layers before the GRU cell.
+    :param gru_size: width of the GRU cell (= size of the memory b or h).
+    :param squash: apply tanh to the head (actors) or not (critic).
+    :param negative_slope: leaky-ReLU slope.
+    """
+
+    def __init__(
+        self,
+        in_dim: int,
+        out_dim: int,
+        net_arch: tuple[int, ...] = (64, 64),
+        gru_size: int = 64,
+        squash: bool = True,
+        negative_slope: float = 0.01,
+    ) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        last = in_dim
+        for width in net_arch:
+            layers += [nn.Linear(last, width), nn.LeakyReLU(negative_slope)]
+            last = width
+        self.mlp = nn.Sequential(*layers)
+        self.gru = nn.GRUCell(last, gru_size)
+        self.head = nn.Linear(gru_size, out_dim)
+        self.squash = squash
+        self.gru_size = gru_size
+
+    def forward(self, x: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step: :param x: ``(n, in_dim)``. :param h: ``(n, gru_size)`` memory. Returns (out, new h)."""
+        h_new = self.gru(self.mlp(x), h)
+        out = self.head(h_new)
+        return (torch.tanh(out) if self.squash else out), h_new
+
+
+def square_to_disk(u: torch.Tensor) -> torch.Tensor:
+    """Smooth bijection of ``[-1, 1]²`` onto the unit disk (elliptical grid mapping).
+
+    ``(x, y) ↦ (x·√(1 − y²/2), y·√(1 − x²/2))``; corners map to |m| = 1, so the guide can use full power.
+
+    :param u: ``(..., 2)`` tanh outputs.
+    """
+    x, y = u[..., 0], u[..., 1]
+    return torch.stack((x * torch.sqrt(1.0 - 0.5 * y * y), y * torch.sqrt(1.0 - 0.5 * x * x)), dim=-1)
+
+
+def project_disk(m: torch.Tensor) -> torch.Tensor:
+    """Projection onto the unit disk (what the environment does to every message). :param m: ``(..., 2)``."""
+    return m / torch.clamp(torch.linalg.vector_norm(m, dim=-1, keepdim=True), min=1.0)
+
+
+class Hidden(NamedTuple):
+    """Memories of one step: guide b₁, scout b₂, critic h, each ``(n, gru_size)``."""
+
+    b1: torch.Tensor
+    b2: torch.Tensor
+    h: torch.Tensor
+
+
+class RMADDPGPolicy(BasePolicy):
+    """Guide actor, scout actor and centralized critic, with target copies of all three.
+
+    :param observation_space: the env's Dict space (``guide``, ``scout``, ``noise``).
+    :param action_space: ``Box(-1, 1, (4,))`` = (Re m, Im m, a_x/k, a_y/k).
+    :param lr_schedule: learning rate schedule (both optimizers).
+    :param height: world size H (positions are divided by it); default: from the observation space.
+    :param width: world size W; default: from the observation space.
+    :param k: the scout's maximum step (for the displacement features); default ``max(H, W)/16``.
+    :param snr_db: SNR of the differentiable channel (Eq. 13); must match the environment.
+    :param context: whether the scout receives ξ (False: the no-context ablation).
+    :param net_arch: feed-forward widths before each GRU cell (Table I: ``[64, 64]``).
+    :param gru_size: GRU cell width (Table I: 64).
+    :param negative_slope: leaky-ReLU slope.
+    :param optimizer_class: optimizer for actors and critic.
+    :param optimizer_kwargs: its keyword arguments.
+    :param normalize_images: unused (SB3 signature).
+    """
+
+    world: torch.Tensor
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        height: float | None = None,
+        width: float | None = None,
+        k: float | None = None,
+        snr_db: float = 0.0,
+        context: bool = True,
+        net_arch: list[int] | tuple[int, ...] = (64, 64),
+        gru_size: int = 64,
+        negative_slope: float = 0.01,
+        optimizer_class: type[torch.optim.Optimizer] = torch.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+        normalize_images: bool = False,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            squash_output=True,
+            normalize_images=normalize_images,
+        )
+        guide_space = observation_space["guide"]
+        assert isinstance(guide_space, spaces.Box)
+        high = guide_space.high
+        self.height = float(height if height is not None else high[0])
+        self.width = float(width if width is not None else high[1])
+        self.k = float(k if k is not None else max(self.height, self.width) / 16.0)
+        self.snr_db = float(snr_db)
+        self.context = bool(context)
+        self.net_arch = tuple(int(w) for w in net_arch)
+        self.gru_size = int(gru_size)
+        self.negative_slope = float(negative_slope)
+        self.register_buffer("world", torch.tensor([self.height, self.width], dtype=torch.float32))
+
+        def net(in_dim: int, out_dim: int, squash: bool) -> RecurrentNet:
+            return RecurrentNet(in_dim, out_dim, self.net_arch, self.gru_size, squash, self.negative_slope)
+
+        guide_in, scout_in, critic_in = 8, 4 + int(self.context), 9 + 4
+        self.guide_net = net(guide_in, 2, True)
+        self.scout_net = net(scout_in, 2, True)
+        self.critic_net = net(critic_in, 1, False)
+        self.guide_target = net(guide_in, 2, True)
+        self.scout_target = net(scout_in, 2, True)
+        self.critic_target = net(critic_in, 1, False)
+        for online, target in self.target_pairs():
+            target.load_state_dict(online.state_dict())
+            target.requires_grad_(False)
+        self.channel = AWGNChannelLayer(self.snr_db)
+        self._build(lr_schedule)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        actor_params = [*self.guide_net.parameters(), *self.scout_net.parameters()]
+        self.actor_optimizer = self.optimizer_class(  # type: ignore[call-arg]
+            actor_params, lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+        self.critic_optimizer = self.optimizer_class(  # type: ignore[call-arg]
+            self.critic_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+
+    def target_pairs(self) -> list[tuple[nn.Module, nn.Module]]:
+        """(online, target) network pairs for the soft update θ⁻ ← τθ + (1 − τ)θ⁻."""
+        return [
+            (self.guide_net, self.guide_target),
+            (self.scout_net, self.scout_target),
+            (self.critic_net, self.critic_target),
+        ]
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            height=self.height,
+            width=self.width,
+            k=self.k,
+            snr_db=self.snr_db,
+            context=self.context,
+            net_arch=list(self.net_arch),
+            gru_size=self.gru_size,
+            negative_slope=self.negative_slope,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+            lr_schedule=self._dummy_schedule,
+        )
+        return data
+
+    # -- features --------------------------------------------------------------------------------
+    def state_features(self, guide_obs: torch.Tensor) -> torch.Tensor:
+        """o₁ = (p, g) → (p, g scaled to [−1, 1], (g − p)/world, clip((g − p)/k, ±1)): ``(n, 8)``.
+
+        :param guide_obs: ``(n, 4)`` = (p_x, p_y, g_x, g_y) in world units.
+        """
+        p, g = guide_obs[:, 0:2], guide_obs[:, 2:4]
+        d = g - p
+        scaled = (2.0 * p / self.world - 1.0, 2.0 * g / self.world - 1.0)
+        return torch.cat((*scaled, d / self.world, torch.clamp(d / self.k, -1, 1)), dim=1)
+
+    def scout_features(self, mhat: torch.Tensor, p: torch.Tensor, xi: torch.Tensor) -> torch.Tensor:
+        """o₂ = (Re m̂, Im m̂, p scaled to [−1, 1], ξ): ``(n, 5)`` (``(n, 4)`` without context).
+
+        :param mhat: ``(n, 2)`` received symbol. :param p: ``(n, 2)`` position. :param xi: ``(n, 1)``.
+        """
+        parts = [mhat, 2.0 * p / self.world - 1.0]
+        if self.context:
+            parts.append(xi)
+        return torch.cat(parts, dim=1)
+
+    # -- agents ----------------------------------------------------------------------------------
+    def guide(
+        self, guide_obs: torch.Tensor, b1: torch.Tensor, target: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """π_θ1(o₁, b₁): message ``m`` ``(n, 2)`` inside the unit disk, and the new memory b₁.
+
+        :param guide_obs: ``(n, 4)`` = (p, g). :param b1: ``(n, gru)``. :param target: use θ1⁻.
+        """
+        out, b1_new = (self.guide_target if target else self.guide_net)(self.state_features(guide_obs), b1)
+        return square_to_disk(out), b1_new
+
+    def scout(
+        self, mhat: torch.Tensor, scout_obs: torch.Tensor, b2: torch.Tensor, target: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """π_θ2(o₂, b₂): step ``a/k`` ``(n, 2)`` in ``[−1, 1]²`` and the new memory b₂. Never sees g.
+
+        :param mhat: ``(n, 2)`` received symbol. :param scout_obs: ``(n, 3)`` = (p, ξ) from the env.
+        :param b2: ``(n, gru)``. :param target: use θ2⁻.
+        """
+        x = self.scout_features(mhat, scout_obs[:, 0:2], scout_obs[:, 2:3])
+        return (self.scout_target if target else self.scout_net)(x, b2)
+
+    def critic(
+        self,
+        guide_obs: torch.Tensor,
+        scout_obs: torch.Tensor,
+        action: torch.Tensor,
+        h: torch.Tensor,
+        target: bool = False,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Q_φ(s, m, a, h) (Eq. 12): ``(n,)`` values and the new critic memory h.
+
+        :param guide_obs: ``(n, 4)`` full state (p, g). :param scout_obs: ``(n, 3)`` (p, ξ).
+        :param action: ``(n, 4)`` = (m, a/k). :param h: ``(n, gru)``. :param target: use φ⁻.
+        """
+        x = torch.cat((self.state_features(guide_obs), scout_obs[:, 2:3], action), dim=1)
+        q, h_new = (self.critic_target if target else self.critic_net)(x, h)
+        return q.squeeze(1), h_new
+
+    def joint_actor(
+        self,
+        obs: dict[str, torch.Tensor],
+        b1: torch.Tensor,
+        b2: torch.Tensor,
+        target: bool = False,
+        sigma: float = 0.0,
+        generator: np.random.Generator | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Guide → channel (with the env's ε) → scout; returns the joint action ``(n, 4)``, b₁', b₂'.
+
+        With ``sigma > 0`` the exploration noise of Eq. (14), ``w ~ N(0, σ²)``, is added to both agents'
+        actions *before* the scout observes the message (so m̂ is what the env will deliver): the noisy
+        message is clipped to the action box and projected onto the unit disk as the env does, and the
+        noisy step is clipped to ``[−1, 1]``.
+
+        :param obs: tensors ``guide`` ``(n, 4)``, ``scout`` ``(n, 3)``, ``noise`` ``(n, 2)``.
+        :param b1: guide memory. :param b2: scout memory. :param target: use the target actors.
+        :param sigma: exploration noise standard deviation. :param generator: numpy RNG for the noise.
+        """
+        m, b1_new = self.guide(obs["guide"], b1, target)
+        if sigma > 0.0:
+            assert generator is not None, "exploration noise needs a generator"
+            w = torch.from_numpy(generator.standard_normal((m.shape[0], 4)).astype(np.float32))
+            m = project_disk(torch.clamp(m + sigma * w[:, 0:2], -1.0, 1.0))
+        mhat = self.channel(m, obs["noise"])
+        a, b2_new = self.scout(mhat, obs["scout"], b2, target)
+        if sigma > 0.0:
+            a = torch.clamp(a + sigma * w[:, 2:4], -1.0, 1.0)
+        return torch.cat((m, a), dim=1), b1_new, b2_new
+
+    def initial_hidden(self, n: int) -> Hidden:
+        """Zero memories for ``n`` new episodes."""
+        z = torch.zeros((n, self.gru_size), device=self.device)
+        return Hidden(z, z.clone(), z.clone())
+
+    # -- SB3 API ---------------------------------------------------------------------------------
+    def _obs_tensors(self, observation: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        out = {}
+        for key in ("guide", "scout", "noise"):
+            value = np.asarray(observation[key], dtype=np.float32)
+            space = self.observation_space[key]  # type: ignore[index]
+            width = space.shape[0]
+            out[key] = torch.as_tensor(value.reshape(-1, width), device=self.device)
+        return out
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> torch.Tensor:
+        """Stateless action (zero memories), for SB3 internals; use :meth:`predict` with ``state``."""
+        assert isinstance(observation, dict)
+        hid = self.initial_hidden(observation["guide"].shape[0])
+        action, _, _ = self.joint_actor(observation, hid.b1, hid.b2)
+        return action
+
+    def predict(  # type: ignore[override]
+        self,
+        observation: dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """Joint action for a batch of observations with recurrent memory (RecurrentPPO convention).
+
+        The policy is deterministic (exploration noise is a training-time addition), so
+        ``deterministic`` has no effect.
+
+        :param observation: dict with ``guide``, ``scout``, ``noise`` (batched or a single observation).
+        :param state: ``(b1, b2)`` arrays ``(n, gru_size)`` from the previous call, or None at the start.
+        :param episode_start: ``(n,)`` flags; memories are reset to zero where True.
+        :param deterministic: ignored.
+        :return: actions ``(n, 4)`` (or ``(4,)`` for a single observation) and the new state ``(b1, b2)``.
+        """
+        single = np.asarray(observation["guide"]).ndim == 1
+        obs = self._obs_tensors(observation)
+        n = obs["guide"].shape[0]
+        if state is None:
+            b1 = torch.zeros((n, self.gru_size), device=self.device)
+            b2 = torch.zeros_like(b1)
+        else:
+            b1 = torch.as_tensor(np.asarray(state[0], dtype=np.float32), device=self.device).reshape(n, -1)
+            b2 = torch.as_tensor(np.asarray(state[1], dtype=np.float32), device=self.device).reshape(n, -1)
+        if episode_start is not None:
+            keep = torch.as_tensor(1.0 - np.asarray(episode_start, dtype=np.float32).reshape(n, 1))
+            b1, b2 = b1 * keep, b2 * keep
+        with torch.no_grad():
+            action, b1, b2 = self.joint_actor(obs, b1, b2)
+        actions = action.cpu().numpy()
+        return (actions[0] if single else actions), (b1.cpu().numpy(), b2.cpu().numpy())
+
+    def set_training_mode(self, mode: bool) -> None:
+        for module in (self.guide_net, self.scout_net, self.critic_net):
+            module.train(mode)
+        self.training = mode
+
+
+def noise_sigma(episode: int, nu: float, scale: float = 1.0) -> float:
+    """Standard deviation of the exploration noise of Eq. (14): ``w ~ N(0, e^(−episode/ν))``.
+
+    :param episode: number of finished training episodes. :param nu: decay ν (episodes).
+    :param scale: multiplies the standard deviation (1 in the paper).
+    """
+    return scale * math.exp(-0.5 * episode / nu)
+
+
+def critic_loss_fn(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Squared TD error of Eq. (12) (with the standard sign: target − Q)."""
+    return F.mse_loss(q, target)
+
+
+MultiInputPolicy = RMADDPGPolicy

@@ -1,0 +1,342 @@
+"""Train R-MADDPG on the guide–scout game: ``effcomm train`` / ``python -m agents.train``.
+
+A run writes ``<log-folder>/rmaddpg/<EnvId>_<N>/`` (``EnvId`` without the ``effcomm/`` prefix, ``N`` the
+next free run number) containing
+
+* ``config.yml`` — env id, game config, resolved hyperparameters, seed, command line, versions;
+* ``tb/`` — TensorBoard events: ``train/…`` losses and exploration σ, ``rollout/…`` episode reward and
+  success rate, ``eval/…`` periodic batched evaluation (p_fail, median final distance, fraction reaching ξ);
+* ``evaluations.csv`` — the same evaluations as a table; ``best_model.zip`` / ``best_model.json``;
+* ``checkpoints/rmaddpg_<steps>_steps.zip`` (SB3 ``CheckpointCallback``, written atomically);
+* ``final_model.zip`` (or ``interrupted_model.zip`` after Ctrl-C) and ``scalars.csv`` (all TB scalars).
+
+Training episodes come from stream ``seed + 1_000_000`` and the in-training evaluation set from stream
+``seed + 2_000_000``, so neither overlaps the final evaluation's episodes (seed ``seed``, episodes 0…).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+TRAIN_STREAM_OFFSET = 1_000_000
+EVAL_STREAM_OFFSET = 2_000_000
+HYPERPARAMS = Path(__file__).with_name("hyperparams") / "rmaddpg.yml"
+DEFAULT_ENV_ID = "effcomm/GuideScout-v0"
+
+#: Keys of the hyperparameter file passed to :class:`~agents.rmaddpg.RMADDPG`.
+ALGO_KEYS = {
+    "learning_rate",
+    "gamma",
+    "tau",
+    "batch_size",
+    "noise_decay",
+    "noise_scale",
+    "noise_min",
+    "buffer_size",
+    "learning_starts",
+    "train_freq",
+    "gradient_steps",
+    "policy_delay",
+    "max_grad_norm",
+    "policy_kwargs",
+}
+#: Keys used by the training script itself.
+RUN_KEYS = {"n_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the training options to ``parser`` (used by ``effcomm train`` and ``python -m agents.train``).
+
+    :param parser: the (sub)parser.
+    """
+    parser.add_argument("--env-id", default=None, help=f"registered env id (default {DEFAULT_ENV_ID})")
+    parser.add_argument("--snr-db", type=float, default=None, help="SNR in dB (default: the env id's, 0)")
+    parser.add_argument("--steps-max", type=int, default=None, help="episode length (default: env id's, 45)")
+    parser.add_argument("--no-context", action="store_true", help="scout without ξ (the paper's ablation)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of torch, numpy, episodes and noise")
+    parser.add_argument("--timesteps", "-n", type=int, default=None, help="env steps (default: hyperparams)")
+    parser.add_argument("--n-envs", type=int, default=None, help="parallel episodes (default: hyperparams)")
+    parser.add_argument(
+        "--hyperparams",
+        "--params",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override hyperparameters, e.g. noise_decay=3000 learning_rate=lin_1e-3_1e-4",
+    )
+    parser.add_argument("--hyperparams-file", type=Path, default=HYPERPARAMS, help="zoo-style YAML file")
+    parser.add_argument("--resume", type=Path, default=None, help="continue from this checkpoint (.zip)")
+    parser.add_argument("--log-folder", "-f", type=Path, default=Path("runs"), help="root of the run folders")
+    parser.add_argument("--run-dir", type=Path, default=None, help="explicit run folder (no numbering)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument("--progress", "-P", action="store_true", help="show a progress bar")
+    parser.add_argument("--verbose", "-v", type=int, default=1, help="0: quiet, 1: evaluations, 2: SB3 logs")
+    return parser
+
+
+def parse_value(text: str) -> Any:
+    """A hyperparameter value from the command line (YAML syntax: ``3000``, ``1e-3``, ``[64, 64]``)."""
+    value = yaml.safe_load(text)
+    if isinstance(value, str):  # YAML reads 1e-3 as a string
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def load_hyperparams(env_id: str, path: Path, overrides: list[str]) -> dict[str, Any]:
+    """``default`` merged with the env id's section and the ``KEY=VALUE`` overrides.
+
+    :param env_id: registered env id. :param path: YAML file. :param overrides: ``KEY=VALUE`` strings.
+    :raises ValueError: unreadable file, unknown key, malformed override.
+    """
+    try:
+        table = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"cannot read hyperparameters {path}: {exc}") from None
+    params: dict[str, Any] = dict(table.get("default", {}))
+    params.update(table.get(env_id) or {})
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"hyperparameter override must be KEY=VALUE, got {item!r}")
+        params[key.strip()] = parse_value(text)
+    unknown = sorted(set(params) - ALGO_KEYS - RUN_KEYS)
+    if unknown:
+        raise ValueError(f"unknown hyperparameter(s): {', '.join(unknown)}")
+    for key in ("learning_rate", "noise_decay", "noise_scale", "noise_min", "gamma", "tau"):
+        if isinstance(params.get(key), str) and key != "learning_rate":
+            params[key] = parse_value(params[key])
+    return params
+
+
+def learning_rate_schedule(value: Any) -> float | Any:
+    """A float, or ``"lin_<start>_<end>"`` (linear from start to end over the run; ``end`` defaults to 0).
+
+    :param value: the ``learning_rate`` hyperparameter.
+    :raises ValueError: malformed or non-positive.
+    """
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"learning_rate must be > 0, got {value!r}")
+        return float(value)
+    if isinstance(value, str) and value.startswith("lin_"):
+        parts = value[4:].split("_")
+        try:
+            start = float(parts[0])
+            end = float(parts[1]) if len(parts) > 1 else 0.0
+        except (ValueError, IndexError):
+            raise ValueError(f"learning_rate schedule must be lin_<start>[_<end>], got {value!r}") from None
+        if not (start > 0 and end >= 0):
+            raise ValueError(f"learning_rate schedule needs start > 0 and end >= 0, got {value!r}")
+
+        def schedule(progress_remaining: float) -> float:
+            return end + (start - end) * progress_remaining
+
+        return schedule
+    raise ValueError(f"learning_rate must be a positive number or lin_<start>_<end>, got {value!r}")
+
+
+def validate_run(params: dict[str, Any]) -> None:
+    """One-line ``ValueError`` for inconsistent run settings. :param params: resolved hyperparameters."""
+    for key in ("n_timesteps", "n_envs", "eval_episodes", "batch_size", "buffer_size"):
+        value = params.get(key)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
+    for key in ("eval_freq", "checkpoint_freq", "learning_starts"):
+        value = params.get(key)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise ValueError(f"{key} must be an integer >= 0, got {value!r}")
+    learning_rate_schedule(params.get("learning_rate"))
+
+
+def env_name(env_id: str) -> str:
+    """``effcomm/GuideScout-v0`` → ``GuideScout-v0``."""
+    return env_id.split("/", 1)[-1]
+
+
+def next_run_dir(root: Path, env_id: str) -> Path:
+    """``root/rmaddpg/<EnvId>_<N>`` with ``N`` one more than the largest existing run number."""
+    base = root / "rmaddpg"
+    prefix = env_name(env_id) + "_"
+    numbers = [
+        int(p.name[len(prefix) :])
+        for p in base.glob(prefix + "*")
+        if p.is_dir() and p.name[len(prefix) :].isdigit()
+    ]
+    return base / f"{prefix}{max(numbers, default=0) + 1}"
+
+
+def export_scalars(run_dir: Path, out: Path | None = None) -> Path | None:
+    """Export every TensorBoard scalar under ``run_dir`` to a CSV (``tag,step,wall_time,value``).
+
+    :param run_dir: the run folder. :param out: destination (default ``run_dir/scalars.csv``).
+    """
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from agents.callbacks import atomic_write_text
+
+    rows = ["tag,step,wall_time,value"]
+    for events in sorted(run_dir.rglob("events.out.tfevents.*")):
+        acc = EventAccumulator(str(events), size_guidance={"scalars": 0})
+        acc.Reload()
+        for tag in acc.Tags().get("scalars", []):
+            for event in acc.Scalars(tag):
+                rows.append(f"{tag},{event.step},{event.wall_time:.3f},{event.value:.9g}")
+    if len(rows) == 1:
+        return None
+    out = out or run_dir / "scalars.csv"
+    atomic_write_text(out, "\n".join(rows) + "\n")
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train as ``args`` says (see :func:`add_arguments`); return the exit status.
+
+    :param args: parsed options.
+    :raises ValueError: inconsistent configuration (refused before training starts).
+    """
+    import numpy as np
+    import stable_baselines3
+    import torch
+
+    from agents.callbacks import AtomicCheckpointCallback, BatchedEvalCallback, atomic_write_text, save_atomic
+    from agents.loading import load_rmaddpg
+    from agents.rmaddpg import RMADDPG
+    from effcomm.envs.vec_env import GuideScoutVecEnv, config_for_env_id
+
+    env_id = args.env_id or ("effcomm/GuideScoutNoContext-v0" if args.no_context else DEFAULT_ENV_ID)
+    overrides: dict[str, Any] = {"snr_db": args.snr_db, "steps_max": args.steps_max}
+    if args.no_context:
+        overrides["context"] = False
+    if args.steps_max is not None and args.steps_max <= 0:
+        raise ValueError(f"steps_max must be an integer >= 1, got {args.steps_max}")
+    config = config_for_env_id(env_id, **overrides)
+    params = load_hyperparams(env_id, Path(args.hyperparams_file), list(args.hyperparams))
+    if args.timesteps is not None:
+        params["n_timesteps"] = args.timesteps
+    if args.n_envs is not None:
+        params["n_envs"] = args.n_envs
+    validate_run(params)
+    if args.threads < 1:
+        raise ValueError(f"threads must be >= 1, got {args.threads}")
+    if args.resume is not None:
+        load_rmaddpg(args.resume)  # a bad checkpoint is refused before anything is written
+    algo_kwargs = {k: v for k, v in params.items() if k in ALGO_KEYS}
+    algo_kwargs["learning_rate"] = learning_rate_schedule(params["learning_rate"])
+    algo_kwargs["policy_kwargs"] = dict(algo_kwargs.get("policy_kwargs") or {})
+    n_envs = int(params["n_envs"])
+
+    torch.set_num_threads(args.threads)
+    env = GuideScoutVecEnv(config, n_envs=n_envs, seed=args.seed, stream_offset=TRAIN_STREAM_OFFSET)
+    if args.resume is not None:
+        model = RMADDPG.load(args.resume, env=env, device="cpu")
+        model.set_random_seed(args.seed)
+    else:
+        # Constructing the model validates every hyperparameter before anything is written.
+        model = RMADDPG(
+            "MultiInputPolicy", env, seed=args.seed, verbose=max(args.verbose - 1, 0), **algo_kwargs
+        )
+
+    run_dir = Path(args.run_dir) if args.run_dir is not None else next_run_dir(Path(args.log_folder), env_id)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    model.tensorboard_log = str(run_dir)
+    record = {
+        "algo": "rmaddpg",
+        "env_id": env_id,
+        "env": config.to_dict(),
+        "seed": args.seed,
+        "hyperparams": params,
+        "resume": str(args.resume) if args.resume else None,
+        "train_stream_seed": args.seed + TRAIN_STREAM_OFFSET,
+        "eval_stream_seed": args.seed + EVAL_STREAM_OFFSET,
+        "command": " ".join(shlex.quote(a) for a in sys.argv),
+        "threads": args.threads,
+        "versions": {
+            "python": sys.version.split()[0],
+            "torch": str(torch.__version__),
+            "stable_baselines3": stable_baselines3.__version__,
+            "numpy": np.__version__,
+        },
+        "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    atomic_write_text(run_dir / "config.yml", yaml.safe_dump(record, sort_keys=False))
+
+    eval_freq = max(int(params["eval_freq"]) // n_envs, 1) if params["eval_freq"] else 0
+    eval_cb = BatchedEvalCallback(
+        config,
+        n_episodes=int(params["eval_episodes"]),
+        seed=args.seed + EVAL_STREAM_OFFSET,
+        eval_freq=eval_freq,
+        log_dir=run_dir,
+        verbose=1 if args.verbose >= 1 else 0,
+    )
+    callbacks: list[Any] = [eval_cb]
+    if params["checkpoint_freq"]:
+        callbacks.append(
+            AtomicCheckpointCallback(
+                save_freq=max(int(params["checkpoint_freq"]) // n_envs, 1),
+                save_path=str(run_dir / "checkpoints"),
+                name_prefix="rmaddpg",
+            )
+        )
+    status = 0
+    start = time.time()
+    # --timesteps is the run's total: a resumed run trains what is left (SB3 counts learn() steps as extra).
+    remaining = int(params["n_timesteps"]) - (model.num_timesteps if args.resume is not None else 0)
+    try:
+        model.learn(
+            total_timesteps=max(remaining, 0),
+            callback=callbacks,
+            tb_log_name="tb",
+            reset_num_timesteps=args.resume is None,
+            progress_bar=args.progress,
+        )
+        final = save_atomic(model, run_dir / "final_model.zip")
+    except KeyboardInterrupt:
+        final = save_atomic(model, run_dir / "interrupted_model.zip")
+        print(f"interrupted: saved {final}", file=sys.stderr)
+        status = 130
+    elapsed = time.time() - start
+    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    record["wall_seconds"] = round(elapsed, 1)
+    record["timesteps_done"] = int(model.num_timesteps)
+    record["updates_done"] = int(model._n_updates)
+    record["episodes_done"] = int(model._episode_num)
+    record["best"] = eval_cb.best[0] if eval_cb.best else None
+    atomic_write_text(run_dir / "config.yml", yaml.safe_dump(record, sort_keys=False))
+    try:
+        export_scalars(run_dir)
+    except Exception as exc:  # noqa: BLE001 - the export is a convenience
+        print(f"warning: could not export scalars: {exc}", file=sys.stderr)
+    if args.verbose >= 1:
+        print(
+            f"{final} after {model.num_timesteps} steps, {model._n_updates} updates, {elapsed:.0f}s; "
+            f"best eval p_fail {record['best']}; run folder {run_dir}",
+            flush=True,
+        )
+    return status
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m agents.train``; inconsistent options exit with status 2 and a one-line message."""
+    parser = add_arguments(argparse.ArgumentParser(prog="agents.train", description=__doc__.split("\n")[0]))
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

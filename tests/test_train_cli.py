@@ -1,0 +1,127 @@
+"""The training CLI: run folder contents, refusal of bad configs, Ctrl-C, --resume."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from agents import train
+from agents.loading import load_rmaddpg
+from agents.rmaddpg import RMADDPG
+
+TINY = [
+    "batch_size=64",
+    "buffer_size=20000",
+    "learning_starts=200",
+    "eval_freq=480",
+    "eval_episodes=256",
+    "checkpoint_freq=480",
+    "noise_decay=100",
+]
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def parse(*argv: str) -> argparse.Namespace:
+    return train.add_arguments(argparse.ArgumentParser()).parse_args(list(argv))
+
+
+def small_args(tmp_path: Path, *extra: str) -> argparse.Namespace:
+    return parse(
+        "--env-id",
+        "effcomm/GuideScoutSmall-v0",
+        "--timesteps",
+        "960",
+        "--n-envs",
+        "16",
+        "--log-folder",
+        str(tmp_path),
+        "--verbose",
+        "0",
+        "--hyperparams",
+        *TINY,
+        *extra,
+    )
+
+
+def test_run_writes_the_run_folder(tmp_path: Path) -> None:
+    assert train.run(small_args(tmp_path)) == 0
+    run_dir = tmp_path / "rmaddpg" / "GuideScoutSmall-v0_1"
+    config = yaml.safe_load((run_dir / "config.yml").read_text())
+    assert config["env_id"] == "effcomm/GuideScoutSmall-v0" and config["seed"] == 0
+    assert config["hyperparams"]["noise_decay"] == 100 and config["timesteps_done"] == 960
+    assert list(run_dir.rglob("events.out.tfevents.*"))
+    assert (run_dir / "best_model.zip").exists() and (run_dir / "final_model.zip").exists()
+    assert list((run_dir / "checkpoints").glob("rmaddpg_*_steps.zip"))
+    assert (run_dir / "evaluations.csv").read_text().count("\n") == 1 + 960 // 480
+    scalars = (run_dir / "scalars.csv").read_text()
+    for tag in ("eval/p_fail", "eval/median_final_distance", "eval/frac_reached_xi", "train/critic_loss"):
+        assert tag in scalars
+    load_rmaddpg(run_dir / "best_model.zip")
+    # The next run gets the next number.
+    assert train.next_run_dir(tmp_path, "effcomm/GuideScoutSmall-v0").name == "GuideScoutSmall-v0_2"
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--steps-max", "0"], "steps_max"),
+        (["--hyperparams", "learning_rate=-0.001"], "learning_rate"),
+        (["--hyperparams", "gamma=2"], "gamma"),
+        (["--hyperparams", "bogus=1"], "unknown hyperparameter"),
+        (["--hyperparams", "noise_decay"], "KEY=VALUE"),
+        (["--snr-db", "100"], "SNR"),
+        (["--n-envs", "0"], "n_envs"),
+    ],
+)
+def test_inconsistent_config_is_refused_before_training(tmp_path: Path, extra: list[str], match: str) -> None:
+    with pytest.raises(ValueError, match=match) as info:
+        train.run(small_args(tmp_path, *extra))
+    assert "\n" not in str(info.value)
+    assert not (tmp_path / "rmaddpg").exists()  # nothing written
+
+
+def test_main_maps_value_error_to_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    status = train.main(["--env-id", "effcomm/GuideScoutSmall-v0", "--steps-max", "-3", "-f", str(tmp_path)])
+    assert status == 2
+    assert capsys.readouterr().err.startswith("error: steps_max")
+
+
+def test_bad_resume_checkpoint_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="not found"):
+        train.run(small_args(tmp_path, "--resume", str(tmp_path / "missing.zip")))
+
+
+def test_ctrl_c_leaves_a_loadable_checkpoint_and_resume_continues(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    original = RMADDPG.train
+    calls = {"n": 0}
+
+    def interrupted(self: RMADDPG, gradient_steps: int, batch_size: int = 1024) -> None:
+        calls["n"] += 1
+        if calls["n"] == 30:
+            raise KeyboardInterrupt
+        original(self, gradient_steps, batch_size)
+
+    monkeypatch.setattr(RMADDPG, "train", interrupted)
+    assert train.run(small_args(tmp_path)) == 130
+    monkeypatch.setattr(RMADDPG, "train", original)
+    saved = tmp_path / "rmaddpg" / "GuideScoutSmall-v0_1" / "interrupted_model.zip"
+    model = load_rmaddpg(saved)
+    steps = model.num_timesteps
+    assert 0 < steps < 960
+    assert train.run(small_args(tmp_path, "--resume", str(saved))) == 0
+    resumed = RMADDPG.load(tmp_path / "rmaddpg" / "GuideScoutSmall-v0_2" / "final_model.zip")
+    assert resumed.num_timesteps == 960 and resumed._n_updates > model._n_updates
+    assert resumed._episode_num >= model._episode_num  # the exploration schedule continues
