@@ -27,6 +27,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be shared
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()
@@ -118,7 +119,7 @@ class BatchedEvalCallback(BaseCallback):
         row = {
             "timesteps": self.num_timesteps,
             "updates": getattr(self.model, "_n_updates", 0),
-            "episodes": getattr(self.model, "_episode_num", 0),
+            "train_episodes": getattr(self.model, "_episode_num", 0),
             **{k: v for k, v in result.to_dict().items() if k != "ci95"},
             "ci95_low": result.ci95[0],
             "ci95_high": result.ci95[1],
