@@ -11,7 +11,6 @@ distance, fraction of episodes that reach ξ = 1).
 from __future__ import annotations
 
 import json
-import math
 import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -21,7 +20,8 @@ import numpy as np
 import torch
 
 from effcomm.envs.config import GuideScoutConfig
-from effcomm.envs.game import GuideObservation, GuideScoutGame, ScoutObservation
+from effcomm.envs.game import GuideObservation, GuideScoutGame, ScoutObservation, linf
+from effcomm.evaluation import episode_chunks, run_episodes, wilson_interval
 
 if TYPE_CHECKING:
     from agents.rmaddpg import RMADDPG, RMADDPGPolicy
@@ -142,21 +142,11 @@ class PlayResult:
         return asdict(self)
 
 
-def wilson_interval(failures: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion. :param failures: k. :param n: trials."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = failures / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
-
-
 def play_episodes(
     policy: Any, config: GuideScoutConfig, episodes: int, seed: int, chunk_size: int = 65536
 ) -> PlayResult:
-    """Run a :class:`~effcomm.policies.BatchedPolicy` decentrally on episodes ``0 … episodes-1`` of ``seed``.
+    """Run a :class:`~effcomm.policies.BatchedPolicy` decentrally on episodes ``0 … episodes-1`` of ``seed``
+    (the evaluator's episode loop), also measuring the final l∞ distance and whether ξ = 1 was reached.
 
     :param policy: the batched policy (``reset``/``guide``/``scout``/``keep``).
     :param config: the game.
@@ -164,36 +154,25 @@ def play_episodes(
     :param seed: episode stream.
     :param chunk_size: episodes per batch (rounded to whole stream blocks).
     """
-    from effcomm.envs.streams import BLOCK
-
-    chunk = max(BLOCK, (chunk_size // BLOCK) * BLOCK)
     steps_all, arrived_all, dist_all, xi_all = [], [], [], []
-    for start in range(0, episodes, chunk):
-        stop = min(start + chunk, episodes)
-        game = GuideScoutGame.from_seed(config, seed, start, stop, compute_reward=False)
+    for start, stop in episode_chunks(episodes, chunk_size):
         n = stop - start
-        policy.reset(n, config)
         reached = np.zeros(n, dtype=bool)
         final = np.full(n, np.nan)
-        g_all = np.array(game.g, copy=True)
-        for _ in range(config.steps_max):
-            if game.n_running == 0:
-                break
-            ids = np.array(game.ids, copy=True)
-            game.transmit(policy.guide(game.guide_observation()))
-            step = policy.scout(game.scout_observation())
-            result = game.move(step)
-            p = np.asarray(game.p)
-            d = np.max(np.abs(g_all[ids] - p), axis=1)
-            reached[ids] |= d <= config.k / 2.0
-            done = result.done
-            final[ids[done]] = d[done]
-            mask = game.drop_finished()
-            if mask is not None:
-                policy.keep(mask)
-        out = game.outcomes
-        steps_all.append(np.asarray(out.steps))
-        arrived_all.append(np.asarray(out.arrived))
+
+        def track(
+            game: GuideScoutGame, _policy: Any, _m: np.ndarray, _a: Any, reached: np.ndarray = reached,
+            final: np.ndarray = final,
+        ) -> None:
+            d = linf(game.gx - game.px, game.gy - game.py)
+            live = game.live
+            reached[game.ids[live]] |= d[live] <= config.k / 2.0
+            ended = game.just_finished
+            final[game.ids[ended]] = d[ended]
+
+        out = run_episodes(policy, config, seed, start, stop, on_step=track)
+        steps_all.append(out.steps)
+        arrived_all.append(out.arrived)
         dist_all.append(final)
         xi_all.append(reached)
     arrived = np.concatenate(arrived_all)

@@ -183,7 +183,7 @@ def export_scalars(run_dir: Path, out: Path | None = None) -> Path | None:
     """
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    from agents.callbacks import atomic_write_text
+    from effcomm.io import atomic_write_text
 
     rows = ["tag,step,wall_time,value"]
     for events in sorted(run_dir.rglob("events.out.tfevents.*")):
@@ -209,10 +209,11 @@ def run(args: argparse.Namespace) -> int:
     import stable_baselines3
     import torch
 
-    from agents.callbacks import AtomicCheckpointCallback, BatchedEvalCallback, atomic_write_text, save_atomic
+    from agents.callbacks import AtomicCheckpointCallback, BatchedEvalCallback, save_atomic
     from agents.loading import load_rmaddpg
     from agents.rmaddpg import RMADDPG
     from effcomm.envs.vec_env import GuideScoutVecEnv, config_for_env_id
+    from effcomm.io import atomic_write_text
 
     env_id = args.env_id or ("effcomm/GuideScoutNoContext-v0" if args.no_context else DEFAULT_ENV_ID)
     overrides: dict[str, Any] = {"snr_db": args.snr_db, "steps_max": args.steps_max}

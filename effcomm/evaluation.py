@@ -112,7 +112,7 @@ def run_episodes(
     return game.outcomes
 
 
-def _chunks(episodes: int, chunk_size: int) -> Iterator[tuple[int, int]]:
+def episode_chunks(episodes: int, chunk_size: int) -> Iterator[tuple[int, int]]:
     """Episode ranges of whole blocks (``chunk_size`` is rounded up to a multiple of BLOCK)."""
     chunk_size = -(-chunk_size // BLOCK) * BLOCK
     for start in range(0, episodes, chunk_size):
@@ -169,7 +169,7 @@ def failure_probability(
         policy_obj = policy
         if workers > 1:
             raise ValueError("workers > 1 needs the policy as a spec string")
-    ranges = list(_chunks(episodes, chunk_size))
+    ranges = list(episode_chunks(episodes, chunk_size))
     bar = None
     if progress:
         from tqdm.auto import tqdm

@@ -22,6 +22,7 @@ def atomic_write(path: str | os.PathLike[str], writer: Callable[[str], None]) ->
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
+    os.chmod(tmp, 0o644)  # mkstemp creates 0600; results and checkpoints are meant to be shared
     try:
         writer(tmp)
         os.replace(tmp, path)
@@ -32,6 +33,22 @@ def atomic_write(path: str | os.PathLike[str], writer: Callable[[str], None]) ->
     return path
 
 
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Atomically write ``data`` to ``path`` (flushed and fsynced before the rename).
+
+    :param path: destination.
+    :param data: file content.
+    """
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    return atomic_write(path, write)
+
+
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     """Atomically write ``text`` (UTF-8) to ``path``.
 
@@ -39,13 +56,7 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     :param text: file content.
     """
 
-    def write(tmp: str) -> None:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-
-    return atomic_write(path, write)
+    return atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> Path:

@@ -185,6 +185,16 @@ class GuideScoutGame:
         return int(self.ids.shape[0])
 
     @property
+    def live(self) -> np.ndarray:
+        """Mask of the rows whose episode was still running before the last :meth:`move`."""
+        return ~self._finished
+
+    @property
+    def just_finished(self) -> np.ndarray:
+        """Mask of the rows whose episode ended in the last :meth:`move` (until :meth:`drop_finished`)."""
+        return self._done & ~self._finished
+
+    @property
     def n_live(self) -> int:
         """Episodes still running."""
         return self.n_running - self._n_finished
