@@ -3,7 +3,7 @@
 ``P_fail`` is the probability that the scout has not reached the treasure (‖g − p‖∞ ≤ 0.5) within
 ``steps_max`` steps, estimated over many episodes (10⁶ in the paper, Sec. V). Episodes are processed in
 chunks (bounded memory), optionally by several worker processes; episode ``i`` of a seed is always the
-same episode (:mod:`effcomm.envs.streams`) and aggregation is exact (integer counts, ``math.fsum``), so
+same episode (:mod:`effcomm.envs.streams`) and aggregation runs over the per-episode arrays in episode order, so
 results are bit-identical for the same seed whatever the chunk size or number of workers.
 """
 
@@ -211,7 +211,7 @@ def failure_probability(
         p_fail=failures / episodes,
         ci95=wilson_interval(failures, episodes),
         mean_steps=total_steps / episodes,
-        mean_power=math.fsum(outcomes.power_sum.tolist()) / max(total_steps, 1),
+        mean_power=float(np.sum(outcomes.power_sum)) / max(total_steps, 1),
         max_power=float(outcomes.power_max.max()),
         seconds=time.perf_counter() - t0,
         config=config.to_dict(),
