@@ -76,3 +76,30 @@ def test_rollout_png(tmp_path, capsys):
     assert main(["rollout", "--policy", "hc-2phase", "--seed", "2", "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert json.loads(capsys.readouterr().out)["png"] == str(out)
+
+
+def test_curves_small(tmp_path, capsys):
+    out = tmp_path / "curves"
+    argv = [
+        "curves",
+        "--out",
+        str(out),
+        "--episodes",
+        "300",
+        "--snr-min",
+        "-4",
+        "--snr-max",
+        "-3",
+        "--steps",
+        "20",
+        "30",
+        "--workers",
+        "1",
+        "--no-progress",
+    ]
+    assert main(argv) == 0
+    rows = (out / "fig1.csv").read_text().splitlines()
+    assert rows[0].startswith("policy,snr_db,steps_max") and len(rows) == 1 + 2 * 2
+    assert len((out / "fig2.csv").read_text().splitlines()) == 1 + 2 * 2
+    for name in ("fig1.png", "fig2.png"):
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
