@@ -19,13 +19,7 @@ SMALL = GuideScoutConfig(height=32, width=32, k=4.0, steps_max=20, snr_db=10.0)
 FAST = dict(batch_size=256, buffer_size=50_000, learning_starts=1_000, noise_decay=300)
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny networks: one torch thread is fastest and avoids oversubscribing the 2-core machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def make_model(config: GuideScoutConfig = SMALL, seed: int = 0, n_envs: int = 16, **kwargs) -> RMADDPG:

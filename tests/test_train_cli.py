@@ -6,7 +6,6 @@ import argparse
 from pathlib import Path
 
 import pytest
-import torch
 import yaml
 
 from agents import train
@@ -24,12 +23,7 @@ TINY = [
 ]
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def parse(*argv: str) -> argparse.Namespace:
