@@ -3,8 +3,8 @@
 ``P_fail`` is the probability that the scout has not reached the treasure (‖g − p‖∞ ≤ 0.5) within
 ``steps_max`` steps, estimated over many episodes (10⁶ in the paper, Sec. V). Episodes are processed in
 chunks (bounded memory), optionally by several worker processes; episode ``i`` of a seed is always the
-same episode (:mod:`effcomm.envs.streams`) and aggregation runs over the per-episode arrays in episode order, so
-results are bit-identical for the same seed whatever the chunk size or number of workers.
+same episode (:mod:`effcomm.envs.streams`) and aggregation runs over the per-episode arrays in episode
+order, so results are bit-identical for the same seed whatever the chunk size or number of workers.
 """
 
 from __future__ import annotations
