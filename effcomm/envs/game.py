@@ -26,6 +26,11 @@ from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.streams import NoiseSource, chunk_streams
 
 
+def _pairs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Per-axis arrays ``(n,)`` as one ``(n, 2)`` array."""
+    return np.stack([x, y], axis=1)
+
+
 @dataclass
 class GuideObservation:
     """o₁ for the running episodes: scout position (px, py) and treasure (gx, gy), each ``(n,)``."""
@@ -38,12 +43,12 @@ class GuideObservation:
     @property
     def p(self) -> np.ndarray:
         """Scout positions ``(n, 2)``."""
-        return np.stack([self.px, self.py], axis=1)
+        return _pairs(self.px, self.py)
 
     @property
     def g(self) -> np.ndarray:
         """Treasures ``(n, 2)``."""
-        return np.stack([self.gx, self.gy], axis=1)
+        return _pairs(self.gx, self.gy)
 
 
 @dataclass
@@ -59,7 +64,7 @@ class ScoutObservation:
     @property
     def p(self) -> np.ndarray:
         """Scout positions ``(n, 2)``."""
-        return np.stack([self.px, self.py], axis=1)
+        return _pairs(self.px, self.py)
 
 
 @dataclass
@@ -102,7 +107,8 @@ def context_bit(g: np.ndarray, p: np.ndarray, k: float) -> np.ndarray:
     :param p: scout positions ``(n, 2)``.
     :param k: maximum step size.
     """
-    return np.max(np.abs(g - p), axis=-1) <= k / 2.0
+    u = g - p
+    return linf(u[..., 0], u[..., 1]) <= k / 2.0
 
 
 def linf(ux: np.ndarray, uy: np.ndarray) -> np.ndarray:
@@ -202,12 +208,12 @@ class GuideScoutGame:
     @property
     def p(self) -> np.ndarray:
         """Positions of the running episodes ``(n, 2)``."""
-        return np.stack([self.px, self.py], axis=1)
+        return _pairs(self.px, self.py)
 
     @property
     def g(self) -> np.ndarray:
         """Treasures of the running episodes ``(n, 2)``."""
-        return np.stack([self.gx, self.gy], axis=1)
+        return _pairs(self.gx, self.gy)
 
     def _context(self, dist_inf: np.ndarray) -> np.ndarray:
         if not self.config.context:

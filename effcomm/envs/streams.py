@@ -102,19 +102,6 @@ class ArrayNoise(NoiseSource):
         return out
 
 
-class GeneratorNoise(NoiseSource):
-    """Noise from one generator, drawn for the running episodes each step (single episodes).
-
-    :param rng: the generator.
-    """
-
-    def __init__(self, rng: np.random.Generator) -> None:
-        self.rng = rng
-
-    def draw(self, ids: np.ndarray) -> np.ndarray:
-        return self.rng.standard_normal((ids.shape[0], 2))
-
-
 def chunk_streams(seed: int, start: int, stop: int, height: int, width: int) -> tuple[np.ndarray, BlockNoise]:
     """Treasures ``(n, 2)`` and the lazy noise source of episodes ``start … stop-1``.
 
