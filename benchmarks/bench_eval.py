@@ -24,12 +24,21 @@ def main() -> None:
     ap.add_argument("--steps-max", type=int, default=45)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--chunk-size", type=int, default=65536)
+    ap.add_argument(
+        "--no-tune-malloc", action="store_true", help="keep glibc's default allocator settings (effcomm.allocator)"
+    )
     args = ap.parse_args()
     cfg = GuideScoutConfig(snr_db=args.snr_db, steps_max=args.steps_max)
     for spec in args.policy:
         t0 = time.perf_counter()
         r = failure_probability(
-            spec, cfg, args.episodes, seed=0, workers=args.workers, chunk_size=args.chunk_size
+            spec,
+            cfg,
+            args.episodes,
+            seed=0,
+            workers=args.workers,
+            chunk_size=args.chunk_size,
+            tune_malloc=not args.no_tune_malloc,
         )
         wall = time.perf_counter() - t0
         assert isinstance(r, EvalResult)
@@ -41,6 +50,7 @@ def main() -> None:
                     "policy": spec,
                     "episodes": args.episodes,
                     "workers": args.workers,
+                    "tune_malloc": not args.no_tune_malloc,
                     "snr_db": args.snr_db,
                     "steps_max": args.steps_max,
                     "wall_s": round(wall, 3),

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from effcomm.allocator import tune_malloc as _tune_malloc
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import EpisodeOutcomes, GuideScoutGame
 from effcomm.envs.streams import BLOCK
@@ -146,6 +147,7 @@ def failure_probability(
     workers: int = 1,
     progress: bool = False,
     return_outcomes: bool = False,
+    tune_malloc: bool = True,
 ) -> EvalResult | tuple[EvalResult, EpisodeOutcomes]:
     """Estimate ``P_fail`` of a scheme over ``episodes`` episodes of ``seed``.
 
@@ -159,6 +161,8 @@ def failure_probability(
     :param workers: worker processes; does not change the result.
     :param progress: show a progress bar.
     :param return_outcomes: also return the per-episode :class:`EpisodeOutcomes`.
+    :param tune_malloc: keep freed memory in the evaluating processes (:mod:`effcomm.allocator`;
+        faster, never changes a result); False leaves the C allocator's settings alone.
     """
     _check_counts(episodes, seed, chunk_size, workers)
     t0 = time.perf_counter()
@@ -178,6 +182,8 @@ def failure_probability(
     parts: list[EpisodeOutcomes] = []
     try:
         if workers == 1:
+            if tune_malloc:
+                _tune_malloc()
             for start, stop in ranges:
                 parts.append(run_episodes(policy_obj, config, seed, start, stop))
                 if bar is not None:
@@ -185,7 +191,8 @@ def failure_probability(
         else:
             assert isinstance(policy, str)
             jobs = [(policy, config, seed, start, stop) for start, stop in ranges]
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            init = _tune_malloc if tune_malloc else None
+            with ProcessPoolExecutor(max_workers=workers, initializer=init) as pool:
                 for (start, stop), out in zip(ranges, pool.map(_worker, jobs), strict=True):
                     parts.append(out)
                     if bar is not None:

@@ -222,8 +222,8 @@ def test_guide_does_not_write_the_scouts_memory():
     g-dependent input of the scout is the channel output."""
     cfg = GuideScoutConfig(snr_db=-2.5)
     pol = HeuristicSearch()
-    scout_memory = ("b2x", "b2y", "b1x", "b1y", "lam", "wx", "wy", "scout_phase2", "win", "wrow", "Lx", "Ly",
-                    "ox", "oy", "sup", "vi", "vj", "vn", "vb", "cut", "c3", "sax", "amp")
+    scout_memory = ("b2x", "b2y", "b1x", "b1y", "lam", "wx", "wy", "scout_phase2", "win", "wrow", "Px", "Py",
+                    "ox", "oy", "sup", "vi", "vj", "vn", "cut", "c3", "sax", "amp")
     seen = [0]
     orig = pol.guide
 

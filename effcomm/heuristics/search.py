@@ -43,6 +43,8 @@ computed) and, in phase 1 and with ``residual=false``, HC's gain ``d`` is shared
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
 from effcomm.envs.config import GuideScoutConfig
@@ -50,17 +52,22 @@ from effcomm.envs.game import GuideObservation, ScoutObservation
 from effcomm.heuristics.hc import GainRule, HCOptions, HeuristicTwoPhase, PowerRule
 from effcomm.policies import register_policy
 
+Backend = Literal["numba", "numpy"]
+
 __all__ = ["HeuristicSearch"]
 
 #: Per-axis amplitude when both axes are signalled: 2·_DIAG² ≤ 1 exactly in floating point.
 _DIAG = float(np.nextafter(np.sqrt(0.5), 0.0))
 _NEG = -np.inf
+#: Per-axis weights below this (relative to the largest, 1) are set to 0 (less than 1e-150 of the mass;
+#: keeps products of weights out of the slow subnormal range).
+_W_FLOOR = 1e-150
 #: Visited-count buckets for the exact best-unvisited search (rank pairs with (a+1)(b+1) ≤ V+1).
 _V_BUCKETS = (0, 2, 5, 11, 23, 47, 95)
 #: An axis whose largest marginal probability exceeds 1 − _DECIDED gets no power.
 _DECIDED = 1e-12
 #: Fields of the phase-2 store (one row per episode in the grid-posterior phase, in episode order).
-_FIELDS = ("wrow", "Lx", "Ly", "ox", "oy", "sup", "vi", "vj", "vn", "vb", "cut", "c3", "sax", "amp")
+_FIELDS = ("wrow", "Px", "Py", "ox", "oy", "sup", "vi", "vj", "vn", "cut", "c3", "sax", "amp")
 
 
 def _as_bool(value: bool | str, name: str) -> bool:
@@ -96,6 +103,9 @@ class HeuristicSearch(HeuristicTwoPhase):
     :param split_below: ξ-split threshold on the largest cell probability.
     :param gain: HC phase-1 gain rule.
     :param power: HC per-use power rule.
+    :param backend: ``"numba"`` (default): the phase-2 store is updated by the compiled per-episode
+        kernels of :mod:`effcomm.heuristics.search_kernels`; ``"numpy"``: the whole-array reference
+        implementation in this module. Both give the same outcomes, episode for episode.
     """
 
     name = "hc-search"
@@ -108,8 +118,12 @@ class HeuristicSearch(HeuristicTwoPhase):
         split_below: float | str = 0.3,
         gain: GainRule = "rms",
         power: PowerRule = "genie",
+        backend: Backend = "numba",
     ) -> None:
         super().__init__(HCOptions(two_phase=True, gain=gain, power=power))
+        if backend not in ("numba", "numpy"):
+            raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
+        self.backend = backend
         self.name = "hc-search"
         self.search = _as_bool(search, "search")
         self.residual = _as_bool(residual, "residual")
@@ -136,23 +150,23 @@ class HeuristicSearch(HeuristicTwoPhase):
         s = self.S
         # The phase-2 store, one row per episode with win set (episode index wrow, in order of entry):
         self.wrow = np.zeros(0, dtype=np.int64)
-        self.Lx = np.zeros((0, s))  # per-axis log-weights over window cells ox + i, oy + j
-        self.Ly = np.zeros((0, s))
+        self.Px = np.zeros((0, s))  # per-axis weights over window cells ox + i, oy + j (largest: 1)
+        self.Py = np.zeros((0, s))
         self.ox = np.zeros(0)
         self.oy = np.zeros(0)
         self.sup = np.zeros((0, 4))  # support intervals [lo_x, hi_x, lo_y, hi_y] in window indices
-        self.vi = np.zeros((0, 8), dtype=np.int64)  # visited cells (window indices), vn of them
-        self.vj = np.zeros((0, 8), dtype=np.int64)
+        self.vi = np.zeros((0, 8), dtype=np.int8)  # visited cells (window indices), vn of them
+        self.vj = np.zeros((0, 8), dtype=np.int8)
         self.vn = np.zeros(0, dtype=np.int64)
-        self.vb = np.zeros((0, s), dtype=np.uint64)  # the same as bit sets: bit j of vb[i] is cell (i, j)
-        if s > 64:
-            raise ValueError(f"k = {config.k} too large for the visited bit sets (2⌈k/2⌉+1 ≤ 64)")
+        if s > 127:
+            raise ValueError(f"k = {config.k} too large for the visited lists (2⌈k/2⌉+1 ≤ 127)")
         # The scout's symbol map for the next step: one cut per axis (+A above it), or on the axis
         # ``sax`` being ξ-split three cuts ``c3`` (+A where an odd number lie below), and amplitudes.
         self.cut = np.zeros((0, 2))
         self.c3 = np.zeros((0, 3))
         self.sax = np.zeros(0, dtype=np.int64)
         self.amp = np.zeros((0, 2))
+        self._buf: dict[str, np.ndarray] = {}  # the buffers behind the store's fields
 
     def keep(self, mask: np.ndarray) -> None:
         wk = mask[self.wrow]
@@ -162,9 +176,14 @@ class HeuristicSearch(HeuristicTwoPhase):
         self.splits = self.splits[idx]
         self.vis_total = self.vis_total[idx]
         if not wk.all():
+            sel = np.flatnonzero(wk)
             for name in _FIELDS:
-                setattr(self, name, getattr(self, name)[wk])
-        self.wrow = (np.cumsum(mask) - 1)[self.wrow]
+                # compact in place in the store's buffer (see _store_append)
+                kept = getattr(self, name)[sel]
+                buf = self._buf[name]
+                buf[: sel.size] = kept
+                setattr(self, name, buf[: sel.size])
+        self.wrow[...] = (np.cumsum(mask) - 1)[self.wrow]
 
     def guide(self, obs: GuideObservation) -> np.ndarray:
         """HC's message; with ``residual`` in phase 2, the symbol of ``g`` under the scout's symbol map."""
@@ -195,17 +214,29 @@ class HeuristicSearch(HeuristicTwoPhase):
         ax, ay = super().scout(obs)
         if self.residual:
             self.lam[old], self.wx[old], self.wy[old] = saved
-        if old.size:
+        compiled = self.backend == "numba"
+        fused = compiled and self.residual  # the compiled step folds _update into the same pass
+        n_old = old.size
+        if n_old and not fused:
             self._update(old, obs)
+        targets = []
+        if n_old and fused:  # rows are independent: the old rows' step may run before _enter
+            targets.append(self._step_compiled(0, n_old, obs, update=True))
         new = np.flatnonzero(self.scout_phase2 & ~self.win)
         if new.size:
             self._enter(new, obs)
         rows = self.wrow
         if rows.size:
-            px, py = obs.px[rows], obs.py[rows]
-            tx, ty = self._choose(rows, px, py)
-            ax[rows] = tx - px
-            ay[rows] = ty - py
+            if compiled:
+                start = n_old if fused else 0
+                if rows.size > start:
+                    targets.append(self._step_compiled(start, rows.size, obs, update=False))
+                tx = np.concatenate([t[0] for t in targets])
+                ty = np.concatenate([t[1] for t in targets])
+            else:
+                tx, ty = self._choose(rows, obs.px[rows], obs.py[rows])
+            ax[rows] = tx - obs.px[rows]
+            ay[rows] = ty - obs.py[rows]
         return ax, ay
 
     def diagnostics(self) -> dict[str, np.ndarray]:
@@ -219,12 +250,10 @@ class HeuristicSearch(HeuristicTwoPhase):
         """Dense grid posterior of episodes ``rows`` (in the grid-posterior phase): ``(π, x0, y0)``, ``π``
         of shape ``(rows, S, S)`` over the cells ``(x0 + i, y0 + j)``; visited cells have probability 0."""
         pos = self._pos(rows)
-        logp = self.Lx[pos][:, :, None] + self.Ly[pos][:, None, :]
+        p = self.Px[pos][:, :, None] * self.Py[pos][:, None, :]
         for r, q in enumerate(pos):
             n = self.vn[q]
-            logp[r, self.vi[q, :n], self.vj[q, :n]] = _NEG
-        logp -= logp.max(axis=(1, 2), keepdims=True)
-        p = np.exp(logp)
+            p[r, self.vi[q, :n], self.vj[q, :n]] = 0.0
         return p / p.sum(axis=(1, 2), keepdims=True), self.ox[pos].copy(), self.oy[pos].copy()
 
     def visited_cells(self, row: int) -> np.ndarray:
@@ -258,47 +287,105 @@ class HeuristicSearch(HeuristicTwoPhase):
         ], axis=1)
         lx[(idx < sup[:, 0:1]) | (idx > sup[:, 1:2])] = _NEG
         ly[(idx < sup[:, 2:3]) | (idx > sup[:, 3:4])] = _NEG
+        wx = np.exp(lx - lx.max(axis=1, keepdims=True))  # weights, largest 1 (0 outside the support)
+        wy = np.exp(ly - ly.max(axis=1, keepdims=True))
+        wx[wx < _W_FLOOR] = 0.0
+        wy[wy < _W_FLOOR] = 0.0
         n, vcap = rows.size, self.vi.shape[1]
         fresh = {
-            "wrow": rows, "Lx": lx, "Ly": ly, "ox": ox, "oy": oy, "sup": sup,
-            "vi": np.zeros((n, vcap), dtype=np.int64), "vj": np.zeros((n, vcap), dtype=np.int64),
-            "vn": np.zeros(n, dtype=np.int64), "vb": np.zeros((n, self.S), dtype=np.uint64),
+            "wrow": rows, "Px": wx, "Py": wy, "ox": ox, "oy": oy, "sup": sup,
+            "vi": np.zeros((n, vcap), dtype=np.int8), "vj": np.zeros((n, vcap), dtype=np.int8),
+            "vn": np.zeros(n, dtype=np.int64),
             "cut": np.zeros((n, 2)), "c3": np.zeros((n, 3)),
             "sax": np.full(n, -1, dtype=np.int64), "amp": np.zeros((n, 2)),
         }
         base = self.wrow.size
-        for name in _FIELDS:
-            setattr(self, name, np.concatenate([getattr(self, name), fresh[name]]))
+        self._store_append(fresh)
         self.win[rows] = True
         if self.search:
             # The episode goes on: g is not at rint(p⁽ᵗ⁻¹⁾).
             self._visit(base + np.arange(n), rows, px, py)
 
+    def _store_append(self, fresh: dict[str, np.ndarray]) -> None:
+        """Append rows to the phase-2 store. Each field is a prefix view of a buffer with spare rows
+        (doubled when full), so entering episodes do not copy the whole store every step."""
+        n_old = self.wrow.shape[0]
+        n_new = n_old + fresh["wrow"].shape[0]
+        for name in _FIELDS:
+            add = fresh[name]
+            buf = self._buf.get(name)
+            if buf is None or buf.shape[0] < n_new or buf.shape[1:] != add.shape[1:]:
+                grown = np.empty((max(2 * n_new, 1024),) + add.shape[1:], dtype=add.dtype)
+                grown[:n_old] = getattr(self, name)
+                self._buf[name] = buf = grown
+            buf[n_old:n_new] = add
+            setattr(self, name, buf[:n_new])
+
+    def _grow_visited(self) -> None:
+        """Double the capacity of the visited lists (``vi``, ``vj``)."""
+        for name in ("vi", "vj"):
+            cur = getattr(self, name)
+            wide = np.zeros((self._buf[name].shape[0], 2 * cur.shape[1]), dtype=cur.dtype)
+            wide[: cur.shape[0], : cur.shape[1]] = cur
+            self._buf[name] = wide
+            setattr(self, name, wide[: cur.shape[0]])
+
     def _update(self, rows: np.ndarray, obs: ScoutObservation) -> None:
         """Fold ξ⁽ᵗ⁻¹⁾ and this step's symbol into the grid posterior (the whole store; exact)."""
         px, py = obs.px[rows], obs.py[rows]
-        if self.config.context:
-            self._xi_update(px, py, obs.xi[rows])
         mh = obs.mhat[rows]
-        idx = self._idx[None, :]
+        xi = obs.xi[rows]
         if self.residual:
-            # log N(m̂; s(c), σ²) = const + 2 Re(m̂ s̄(c))/σ²; with s = ±A per axis, adding 4Am̂/σ² to the
-            # cells with +A is the same up to a constant.
-            for axis, L, part in ((0, self.Lx, mh.real), (1, self.Ly, mh.imag)):
-                c = (4.0 / self.noise_var) * self.amp[:, axis] * part
+            cx, cy, fx, fy = self._residual_factors(self.amp, mh)
+        if self.backend == "numba":  # residual=False here (the fused compiled step does the rest)
+            from effcomm.heuristics import search_kernels as kern
+
+            if self.config.context:
+                zero = np.zeros(rows.size)
+                kern.update(
+                    self.Px, self.Py, self.sup, self.ox, self.oy, px, py, xi, self.h, True,
+                    False, self.amp, self.cut, self.c3, self.sax, zero, zero, zero, zero,
+                )
+        elif self.config.context:
+            self._xi_update(px, py, xi)
+        if self.residual:
+            idx = self._idx[None, :]
+            for axis, w, c, f in ((0, self.Px, cx, fx), (1, self.Py, cy, fy)):
                 plus = idx > self.cut[:, axis:axis + 1]
                 sp = np.flatnonzero(self.sax == axis)
                 if sp.size:
                     plus[sp] = _parity_plus(self._idx, self.c3[sp])
-                L += c[:, None] * plus
+                lose = plus == (c < 0.0)[:, None]
+                w *= np.where(lose, f[:, None], 1.0)
+                w *= 1.0 / w.max(axis=1, keepdims=True)
+                w[w < _W_FLOOR] = 0.0
         else:
-            # HC's message d·(g − p) with the shared gain d: ĝ = p + m̂/d, per-axis precision 2d²/σ².
-            d = self.d_used[rows]
-            half_prec = (1.0 / self.noise_var) * d * d
-            gx = px + mh.real / d - self.ox
-            gy = py + mh.imag / d - self.oy
-            self.Lx -= half_prec[:, None] * (idx - gx[:, None]) ** 2
-            self.Ly -= half_prec[:, None] * (idx - gy[:, None]) ** 2
+            self._add_gaussian(px, py, mh, rows)
+
+    def _residual_factors(self, amp: np.ndarray, mh: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Per-axis log-likelihood gains ``c`` of the ``+A`` cells and the factors ``exp(-|c|)``.
+
+        log N(m̂; s(c), σ²) = const + 2 Re(m̂ s̄(c))/σ²; with s = ±A per axis, the cells with +A gain
+        c = 4Am̂/σ² in log-weight over the others: the side the symbol speaks against is multiplied by
+        exp(-|c|) (never overflows), then each axis is rescaled to a largest weight of 1."""
+        scale = 4.0 / self.noise_var
+        cx = scale * amp[:, 0] * mh.real
+        cy = scale * amp[:, 1] * mh.imag
+        return cx, cy, np.exp(-np.abs(cx)), np.exp(-np.abs(cy))
+
+    def _add_gaussian(self, px: np.ndarray, py: np.ndarray, mh: np.ndarray, rows: np.ndarray) -> None:
+        """``residual=False``: HC's message ``d·(g − p)`` with the shared gain ``d``: ``ĝ = p + m̂/d``,
+        per-axis precision ``2d²/σ²``, folded in the log domain (both backends run this code)."""
+        d = self.d_used[rows]
+        half_prec = (1.0 / self.noise_var) * d * d
+        idx = self._idx[None, :]
+        for w, g in ((self.Px, px + mh.real / d - self.ox), (self.Py, py + mh.imag / d - self.oy)):
+            with np.errstate(divide="ignore"):
+                lw = np.log(w)
+            lw -= half_prec[:, None] * (idx - g[:, None]) ** 2
+            lw -= lw.max(axis=1, keepdims=True)
+            np.exp(lw, out=w)
+            w[w < _W_FLOOR] = 0.0
 
     def _xi_update(self, px: np.ndarray, py: np.ndarray, xi: np.ndarray) -> None:
         """Fold ξ observed at ``p`` into the support intervals (and log-weights) of the store."""
@@ -328,15 +415,18 @@ class HeuristicSearch(HeuristicTwoPhase):
             return
         s = new[changed]
         idx = self._idx[None, :]
-        lx, ly = self.Lx[changed], self.Ly[changed]
-        lx[(idx < s[:, 0:1]) | (idx > s[:, 1:2])] = _NEG
-        ly[(idx < s[:, 2:3]) | (idx > s[:, 3:4])] = _NEG
-        self.Lx[changed], self.Ly[changed] = lx, ly
+        wx, wy = self.Px[changed], self.Py[changed]
+        wx[(idx < s[:, 0:1]) | (idx > s[:, 1:2])] = 0.0
+        wy[(idx < s[:, 2:3]) | (idx > s[:, 3:4])] = 0.0
+        self.Px[changed], self.Py[changed] = wx, wy
         self.sup[changed] = s
 
     def _listed(self, pos: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """Whether window cell ``(i, j)`` is on the visited list of store rows ``pos``."""
-        return ((self.vb[pos, i] >> j.astype(np.uint64)) & np.uint64(1)).astype(bool)
+        listed = np.arange(self.vi.shape[1])[None, :] < self.vn[pos][:, None]
+        listed &= self.vi[pos] == i[:, None]
+        listed &= self.vj[pos] == j[:, None]
+        return listed.any(axis=1)
 
     def _visit(self, pos: np.ndarray, rows: np.ndarray, px: np.ndarray, py: np.ndarray) -> None:
         """Append ``rint(p)`` (if in the window and not listed yet) to the visited lists of ``pos``."""
@@ -351,12 +441,10 @@ class HeuristicSearch(HeuristicTwoPhase):
             return
         n = self.vn[pos]
         if n.max() >= self.vi.shape[1]:
-            self.vi = np.concatenate([self.vi, np.zeros_like(self.vi)], axis=1)
-            self.vj = np.concatenate([self.vj, np.zeros_like(self.vj)], axis=1)
+            self._grow_visited()
         self.vi[pos, n] = i
         self.vj[pos, n] = j
         self.vn[pos] = n + 1
-        self.vb[pos, i] |= np.left_shift(np.uint64(1), j.astype(np.uint64))
         self.vis_total[rows] += 1
 
     def _best_unvisited(self, ex: np.ndarray, ey: np.ndarray):
@@ -378,7 +466,9 @@ class HeuristicSearch(HeuristicTwoPhase):
                     ci, cj = ordx[:, pa], ordy[:, pb]
                     r = sel[:, None]
                     w = ex[r, ci] * ey[r, cj]
-                    hit = ((self.vb[r, ci] >> cj.astype(np.uint64)) & np.uint64(1)).astype(bool)
+                    hit = (self.vi[sel][:, None, :] == ci[:, :, None]) & (self.vj[sel][:, None, :] == cj[:, :, None])
+                    hit &= np.arange(self.vi.shape[1])[None, None, :] < self.vn[sel][:, None, None]
+                    hit = hit.any(axis=2)
                     w[hit] = -1.0
                     q = np.argmax(w, axis=1)
                     a2 = np.arange(sel.size)
@@ -412,9 +502,9 @@ class HeuristicSearch(HeuristicTwoPhase):
     def _choose(self, rows: np.ndarray, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Target of the move (best unvisited cell or a ξ-split position) for every store row; records
         the landing cell and computes the symbol map of the next step."""
-        self.Lx -= self.Lx.max(axis=1, keepdims=True)
-        self.Ly -= self.Ly.max(axis=1, keepdims=True)
-        ex, ey = np.exp(self.Lx), np.exp(self.Ly)
+        if self.backend == "numba":
+            return self._choose_compiled(rows, px, py)
+        ex, ey = self.Px, self.Py
         zx, zy = ex.sum(axis=1), ey.sum(axis=1)
         m = rows.size
         ar = np.arange(m)
@@ -454,6 +544,35 @@ class HeuristicSearch(HeuristicTwoPhase):
             self._visit(ar, rows, land_x, land_y)
         return tx, ty
 
+    def _step_compiled(self, r0: int, r1: int, obs: ScoutObservation, update: bool) -> tuple[np.ndarray, ...]:
+        """Store rows ``r0 … r1-1`` by the compiled kernel: with ``update`` (residual on) :meth:`_update`
+        and :meth:`_choose` in one pass, else :meth:`_choose` (same results as the numpy methods)."""
+        from effcomm.heuristics import search_kernels as kern
+
+        rows = self.wrow[r0:r1]
+        m = rows.size
+        px, py, xi = obs.px[rows], obs.py[rows], obs.xi[rows]
+        if update:
+            cx, cy, fx, fy = self._residual_factors(self.amp[r0:r1], obs.mhat[rows])
+        else:
+            cx = cy = fx = fy = np.zeros(m)
+        if self.search and int(self.vn[r0:r1].max()) >= self.vi.shape[1]:
+            self._grow_visited()
+        tx, ty = np.empty(m), np.empty(m)
+        split = np.zeros(m, dtype=np.int64)
+        visited = np.zeros(m, dtype=np.int64)
+        c = self.config
+        want_split = self.xi_split and c.context and self.t < c.steps_max
+        flags = (update, bool(c.context), self.search, self.residual, bool(want_split))
+        params = (self.split_below, self.h, float(c.k), float(c.height), float(c.width), _DIAG, _DECIDED)
+        kern.step(
+            self.Px, self.Py, self.ox, self.oy, self.sup, self.vi, self.vj, self.vn, self.cut, self.c3,
+            self.sax, self.amp, r0, r1, px, py, xi, cx, cy, fx, fy, flags, params, tx, ty, split, visited,
+        )
+        self.splits[rows] += split
+        self.vis_total[rows] += visited
+        return tx, ty
+
     @staticmethod
     def _nearest_cut(c: np.ndarray, target: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Cut ``q`` in ``[lo, hi]`` (cells ``≤ q`` below) whose cumulative mass ``c[:, q]`` is closest to
@@ -487,13 +606,13 @@ class HeuristicSearch(HeuristicTwoPhase):
                 c1 = np.where(a >= 1, c1, -1.0)
                 c2 = np.where(a + 1 <= s - 2, c2, s + 1.0)
                 self.c3[sp] = np.stack([c1, a, c2], axis=1)
-        self.sax = split_axis
+        self.sax[...] = split_axis
         dx = mx.max(axis=1) >= (1.0 - _DECIDED) * z
         dy = my.max(axis=1) >= (1.0 - _DECIDED) * z
         amp = np.full((m, 2), _DIAG)
         amp[dx & ~dy] = (0.0, 1.0)
         amp[dy & ~dx] = (1.0, 0.0)
-        self.amp = amp
+        self.amp[...] = amp
 
     def _split(self, pos, mx, my, z, px, py):
         """Stand so that a box edge cuts one axis's marginal closest to half, the other axis inside.

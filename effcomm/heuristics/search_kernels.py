@@ -1,0 +1,466 @@
+"""Compiled (numba) per-episode kernels of HC (Search)'s grid-posterior phase.
+
+:class:`~effcomm.heuristics.search.HeuristicSearch` keeps, per episode in phase 2, per-axis weights
+``Px``, ``Py`` over the ``S = 2R+1`` window cells (largest weight 1), a support interval per axis, a
+visited list (and bit set) and the symbol map of the next step. Its numpy implementation
+(``backend="numpy"``) is the readable reference: every step runs a few dozen whole-array passes over the
+``(episodes, S)`` store. These kernels do the same work one episode (one row) at a time, which keeps a
+row in cache and skips the work that only a few rows need.
+
+They give *bit-identical* results to the numpy reference, so that the two backends play the same
+episodes with the same outcomes (tested in ``tests/test_search.py``):
+
+* every floating-point expression is evaluated in the same order as in the numpy code;
+* sums over a row use numpy's pairwise order (:func:`_row_sum`), cumulative sums are sequential as in
+  ``np.cumsum``, and the visited-cell corrections are applied in list order as ``np.subtract.at`` and
+  ``np.bincount`` do;
+* the only transcendental function, ``exp`` (one per row and axis per step), is evaluated by numpy
+  and passed in (numba's ``exp`` differs from numpy's in the last bit for a few per cent of inputs).
+
+The one documented difference: the exact best-unvisited search breaks *exact* ties between equally
+probable cells by the lower window index, where the numpy reference's ``argpartition`` leaves the
+order of tied entries to the selection algorithm (ties have probability zero for continuous noise).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_NEG = -np.inf
+#: Must equal search._V_BUCKETS (checked there).
+V_BUCKETS = np.array([0, 2, 5, 11, 23, 47, 95], dtype=np.int64)
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _row_sum(a: np.ndarray) -> float:
+    """Sum of a contiguous row in numpy's pairwise order (rows of at most 128 entries)."""
+    n = a.shape[0]
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[0], a[1], a[2], a[3]
+    r4, r5, r6, r7 = a[4], a[5], a[6], a[7]
+    i = 8
+    lim = n - n % 8
+    while i < lim:
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[i]
+        i += 1
+    return res
+
+
+_JIT = {"cache": True, "error_model": "numpy"}  # numpy's float semantics (no ZeroDivisionError checks)
+
+
+@njit(inline="always", **_JIT)
+def _row_max(a: np.ndarray) -> float:
+    """``a.max()`` (exact in any order; four accumulators so the loop pipelines)."""
+    n = a.shape[0]
+    m0 = m1 = m2 = m3 = -np.inf
+    i = 0
+    while i + 4 <= n:
+        m0 = max(m0, a[i])
+        m1 = max(m1, a[i + 1])
+        m2 = max(m2, a[i + 2])
+        m3 = max(m3, a[i + 3])
+        i += 4
+    while i < n:
+        m0 = max(m0, a[i])
+        i += 1
+    return max(max(m0, m1), max(m2, m3))
+
+
+@njit(inline="always", **_JIT)
+def _argmax(a: np.ndarray) -> int:
+    """``np.argmax``: the first index of the largest entry."""
+    mx = _row_max(a)
+    for i in range(a.shape[0]):
+        if a[i] == mx:
+            return i
+    return 0
+
+
+@njit(inline="always", **_JIT)
+def _listed(vir: np.ndarray, vjr: np.ndarray, n: int, i: int, j: int) -> bool:
+    """Whether window cell ``(i, j)`` is among the first ``n`` entries of a visited list."""
+    for q in range(n):
+        if vir[q] == i and vjr[q] == j:
+            return True
+    return False
+
+
+@njit(inline="always", **_JIT)
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` for scalars: ``min(max(x, lo), hi)`` (``hi`` when ``lo > hi``)."""
+    return min(max(x, lo), hi)
+
+
+@njit(inline="always", **_JIT)
+def _cumsum_count(m: np.ndarray, out: np.ndarray, target: float) -> int:
+    """``out = np.cumsum(m)``; returns ``(out < target).sum()``."""
+    acc = m[0]
+    out[0] = acc
+    q = acc < target
+    for i in range(1, m.shape[0]):
+        acc = acc + m[i]
+        out[i] = acc
+        q += acc < target
+    return q
+
+
+@njit(inline="always", **_JIT)
+def _count_below(c: np.ndarray, target: float) -> int:
+    q = 0
+    for i in range(c.shape[0]):
+        q += c[i] < target
+    return q
+
+
+@njit(inline="always", **_JIT)
+def _cut(c: np.ndarray, q: int, target: float, lo: float, hi: float) -> int:
+    """search.HeuristicSearch._nearest_cut for one row, given ``q = (c < target).sum()``."""
+    qi = int(_clip(float(q), lo, hi))
+    qm = int(_clip(float(qi - 1), lo, hi))
+    if abs(c[qm] - target) < abs(c[qi] - target):
+        return qm
+    return qi
+
+
+@njit(inline="always", **_JIT)
+def _top(e: np.ndarray, kk: int, order: np.ndarray, vals: np.ndarray) -> None:
+    """Indices of the ``kk`` largest entries of ``e``, largest first, exact ties by lower index
+    (one pass with an insertion buffer)."""
+    t = 0
+    for i in range(e.shape[0]):
+        v = e[i]
+        if t == kk and not v > vals[kk - 1]:
+            continue
+        p = t if t < kk else kk - 1  # insert at p: shift the smaller entries down
+        while p > 0 and v > vals[p - 1]:
+            if p < kk:
+                vals[p] = vals[p - 1]
+                order[p] = order[p - 1]
+            p -= 1
+        vals[p] = v
+        order[p] = i
+        if t < kk:
+            t += 1
+
+
+@njit(inline="always", **_JIT)
+def _xi_row(wx: np.ndarray, wy: np.ndarray, sup: np.ndarray, bx0: float, bx1: float, by0: float,
+            by1: float, xi: bool, new: np.ndarray) -> None:
+    """search.HeuristicSearch._xi_update for one row: the new support, and zero weight outside it."""
+    s0, s1, s2, s3 = sup[0], sup[1], sup[2], sup[3]
+    new[0] = max(s0, bx0) if xi else s0
+    new[1] = min(s1, bx1) if xi else s1
+    new[2] = max(s2, by0) if xi else s2
+    new[3] = min(s3, by1) if xi else s3
+    y_in = (s2 >= by0) and (s3 <= by1)
+    x_in = (s0 >= bx0) and (s1 <= bx1)
+    if not xi and y_in:
+        if bx0 <= s0:
+            new[0] = max(s0, bx1 + 1)
+        elif bx1 >= s1:
+            new[1] = min(s1, bx0 - 1)
+    if not xi and not y_in and x_in:
+        if by0 <= s2:
+            new[2] = max(s2, by1 + 1)
+        elif by1 >= s3:
+            new[3] = min(s3, by0 - 1)
+    if new[0] != s0 or new[1] != s1 or new[2] != s2 or new[3] != s3:
+        for i in range(wx.shape[0]):
+            fi = float(i)
+            if fi < new[0] or fi > new[1]:
+                wx[i] = 0.0
+            if fi < new[2] or fi > new[3]:
+                wy[i] = 0.0
+        for q in range(4):
+            sup[q] = new[q]
+
+
+@njit(inline="always", **_JIT)
+def _residual_row(w: np.ndarray, c: float, f: float, cut: float, c3: np.ndarray, split: bool) -> None:
+    """Multiply the side of the symbol map that the symbol speaks against by ``f = exp(-|c|)``."""
+    lose_plus = c < 0.0
+    a0, a1, a2 = c3[0], c3[1], c3[2]
+    for i in range(w.shape[0]):
+        fi = float(i)
+        if split:
+            plus = (fi > a0) ^ (fi > a1) ^ (fi > a2)
+        else:
+            plus = fi > cut
+        w[i] *= f if plus == lose_plus else 1.0
+
+
+#: Weights below this (relative to the largest, 1) are set to 0: such a cell holds less than 1e-150 of
+#: the mass, and products of two weights then never reach the slow subnormal range. Must equal
+#: search._W_FLOOR.
+W_FLOOR = 1e-150
+
+
+@njit(inline="always", **_JIT)
+def _renormalize_row(w: np.ndarray) -> None:
+    inv = 1.0 / _row_max(w)
+    for i in range(w.shape[0]):
+        v = w[i] * inv
+        w[i] = v if v >= W_FLOOR else 0.0
+
+
+@njit(**_JIT)
+def update(
+    wx: np.ndarray,
+    wy: np.ndarray,
+    sup: np.ndarray,
+    ox: np.ndarray,
+    oy: np.ndarray,
+    px: np.ndarray,
+    py: np.ndarray,
+    xi: np.ndarray,
+    h: float,
+    context: bool,
+    residual: bool,
+    amp: np.ndarray,
+    cut: np.ndarray,
+    c3: np.ndarray,
+    sax: np.ndarray,
+    cx: np.ndarray,
+    cy: np.ndarray,
+    fx: np.ndarray,
+    fy: np.ndarray,
+) -> None:
+    """search.HeuristicSearch._update for every store row, in place: fold ξ observed at ``p`` into the
+    supports (:func:`_xi_row`); with ``residual``, the symbol's likelihood (``c = 4·A·m̂/σ_z²`` per
+    axis and ``f = exp(-|c|)``, computed by numpy) and the renormalisation to a largest weight of 1."""
+    m, s = wx.shape
+    new = np.empty(4)
+    for r in range(m):
+        wxr, wyr = wx[r], wy[r]
+        if context:
+            bx0 = np.ceil(px[r] - h) - ox[r]
+            bx1 = np.floor(px[r] + h) - ox[r]
+            by0 = np.ceil(py[r] - h) - oy[r]
+            by1 = np.floor(py[r] + h) - oy[r]
+            _xi_row(wxr, wyr, sup[r], bx0, bx1, by0, by1, xi[r], new)
+        if residual:
+            _residual_row(wxr, cx[r], fx[r], cut[r, 0], c3[r], sax[r] == 0)
+            _residual_row(wyr, cy[r], fy[r], cut[r, 1], c3[r], sax[r] == 1)
+            _renormalize_row(wxr)
+            _renormalize_row(wyr)
+
+
+@njit(**_JIT)
+def step(
+    ex: np.ndarray,
+    ey: np.ndarray,
+    ox: np.ndarray,
+    oy: np.ndarray,
+    sup: np.ndarray,
+    vi: np.ndarray,
+    vj: np.ndarray,
+    vn: np.ndarray,
+    cut: np.ndarray,
+    c3: np.ndarray,
+    sax: np.ndarray,
+    amp: np.ndarray,
+    r0: int,
+    r1: int,
+    px: np.ndarray,
+    py: np.ndarray,
+    xi: np.ndarray,
+    cx: np.ndarray,
+    cy: np.ndarray,
+    fx: np.ndarray,
+    fy: np.ndarray,
+    flags: tuple[bool, bool, bool, bool, bool],
+    params: tuple[float, float, float, float, float, float, float],
+    tx: np.ndarray,
+    ty: np.ndarray,
+    split: np.ndarray,
+    visited: np.ndarray,
+) -> None:
+    """One phase-2 step of store rows ``r0 … r1-1``: with ``do_update``, search.HeuristicSearch._update
+    (ξ, the residual symbol, the renormalisation; see :func:`update`), then _choose (the target of the
+    move, the landing cell, the next symbol map). Inputs and outputs other than the store are indexed
+    ``r - r0``.
+
+    :param flags: ``(do_update, context, search, residual, want_split)``.
+    :param params: ``(split_below, h, k, height, width, diag, decided)``.
+    :param tx: the move's target (output, with ``ty``).
+    :param split: incremented where a ξ split was taken (output).
+    :param visited: incremented where the landing cell joined the visited list (output; the caller
+        guarantees the lists' capacity).
+    """
+    do_update, context, search, residual, want_split = flags
+    split_below, h, k, height, width, diag, decided = params
+    s = ex.shape[1]
+    new = np.empty(4)
+    mx = np.empty(s)
+    my = np.empty(s)
+    c = np.empty(s)
+    order_x = np.empty(s, dtype=np.int64)
+    order_y = np.empty(s, dtype=np.int64)
+    vals = np.empty(s)
+    n_buckets = V_BUCKETS.shape[0]
+    for r in range(r0, r1):
+        j0 = r - r0
+        exr, eyr, vir, vjr, nv = ex[r], ey[r], vi[r], vj[r], vn[r]
+        if do_update:
+            if context:
+                bx0 = np.ceil(px[j0] - h) - ox[r]
+                bx1 = np.floor(px[j0] + h) - ox[r]
+                by0 = np.ceil(py[j0] - h) - oy[r]
+                by1 = np.floor(py[j0] + h) - oy[r]
+                _xi_row(exr, eyr, sup[r], bx0, bx1, by0, by1, xi[j0], new)
+            if residual:
+                _residual_row(exr, cx[j0], fx[j0], cut[r, 0], c3[r], sax[r] == 0)
+                _residual_row(eyr, cy[j0], fy[j0], cut[r, 1], c3[r], sax[r] == 1)
+                _renormalize_row(exr)
+                _renormalize_row(eyr)
+        zx = _row_sum(exr)
+        zy = _row_sum(eyr)
+        # -- the most probable unvisited cell (exact; search._rank_pairs) --------------------------------
+        bi = _argmax(exr)
+        bj = _argmax(eyr)
+        if search and _listed(vir, vjr, nv, bi, bj):
+            b = 0
+            while b < n_buckets and V_BUCKETS[b] < nv:
+                b += 1
+            v = V_BUCKETS[b] if b < n_buckets else nv
+            kk = min(v + 1, s)
+            _top(exr, kk, order_x, vals)
+            _top(eyr, kk, order_y, vals)
+            best_w = 0.0
+            have = False
+            for a in range(min(v + 1, s)):
+                for bb in range(min((v + 1) // (a + 1), s)):
+                    ci, cj = order_x[a], order_y[bb]
+                    w = exr[ci] * eyr[cj]
+                    if _listed(vir, vjr, nv, ci, cj):
+                        w = -1.0
+                    if not have or w > best_w:
+                        best_w = w
+                        bi, bj = ci, cj
+                        have = True
+        bw = exr[bi] * eyr[bj]
+        t_x = ox[r] + bi
+        t_y = oy[r] + bj
+        split_axis = -1
+        split_cut = 0.0
+        z = 0.0
+        if residual or want_split:
+            for i in range(s):
+                mx[i] = exr[i] * zy
+                my[i] = eyr[i] * zx
+            z = zx * zy
+            acc = 0.0
+            for q in range(nv):
+                ii, jj = vir[q], vjr[q]
+                w = exr[ii] * eyr[jj]
+                mx[ii] -= w
+                my[jj] -= w
+                acc += w
+            z = z - acc
+        # -- ξ split (search.HeuristicSearch._split) --------------------------------------------------------
+        if want_split and bw < split_below * z:
+            best = np.inf
+            out_x = out_y = out_cut = 0.0
+            out_axis = 0
+            for axis in range(2):
+                if axis == 0:
+                    mm, lo, hi, lo_o, hi_o = mx, sup[r, 0], sup[r, 1], sup[r, 2], sup[r, 3]
+                    o_cut, o_oth, p_cut, p_oth, size_cut, size_oth = ox[r], oy[r], px[j0], py[j0], height, width
+                else:
+                    mm, lo, hi, lo_o, hi_o = my, sup[r, 2], sup[r, 3], sup[r, 0], sup[r, 1]
+                    o_cut, o_oth, p_cut, p_oth, size_cut, size_oth = oy[r], ox[r], py[j0], px[j0], width, height
+                q = _cumsum_count(mm, c, 0.5 * z)
+                ct = _cut(c, q, 0.5 * z, lo, max(hi - 1, lo))
+                e = abs(c[ct] / z - 0.5) if hi > lo else np.inf
+                a = o_cut + ct
+                cand0 = a - h
+                cand1 = a + 1 + h
+                d0 = abs(cand0 - p_cut)
+                d1 = abs(cand1 - p_cut)
+                if not (cand0 >= 0 and cand0 <= size_cut and d0 <= k):
+                    d0 = np.inf
+                if not (cand1 >= 0 and cand1 <= size_cut and d1 <= k):
+                    d1 = np.inf
+                if d1 < d0:
+                    pos_cut, dmin = cand1, d1
+                else:
+                    pos_cut, dmin = cand0, d0
+                lo_c = max(o_oth + hi_o - h, 0.0)
+                hi_c = min(o_oth + lo_o + h, size_oth)
+                pos_oth = _clip(np.rint(p_oth), lo_c, hi_c)
+                ok = np.isfinite(dmin) and abs(pos_oth - p_oth) <= k and lo_c <= hi_c
+                if not ok:
+                    e = np.inf
+                if e < best:
+                    best = e
+                    out_x = pos_cut if axis == 0 else pos_oth
+                    out_y = pos_oth if axis == 0 else pos_cut
+                    out_axis = axis
+                    out_cut = float(ct)
+            if np.isfinite(best):
+                t_x, t_y = out_x, out_y
+                split_axis, split_cut = out_axis, out_cut
+                split[j0] += 1
+        tx[j0] = t_x
+        ty[j0] = t_y
+        land_x = _clip(px[j0] + _clip(t_x - px[j0], -k, k), 0.0, height)
+        land_y = _clip(py[j0] + _clip(t_y - py[j0], -k, k), 0.0, width)
+        li_f = np.rint(land_x) - ox[r]
+        lj_f = np.rint(land_y) - oy[r]
+        inw = li_f >= 0 and li_f < s and lj_f >= 0 and lj_f < s
+        li = int(_clip(li_f, 0.0, s - 1.0))
+        lj = int(_clip(lj_f, 0.0, s - 1.0))
+        if residual:
+            if search and inw and not _listed(vir, vjr, nv, li, lj):
+                # the landing cell is excluded next step if the episode goes on
+                w = exr[li] * eyr[lj]
+                mx[li] -= w
+                my[lj] -= w
+                z -= w
+            # -- the symbol map of the next step (search.HeuristicSearch._symbol_map) ----------------------
+            z = max(z, 1e-300)
+            for axis in range(2):
+                mm = mx if axis == 0 else my
+                q = _cumsum_count(mm, c, 0.5 * z)
+                cut[r, axis] = _cut(c, q, 0.5 * z, 0.0, s - 2.0)
+                if split_axis == axis:
+                    a = split_cut
+                    fa = c[int(a)]
+                    t1 = 0.5 * fa
+                    t2 = 0.5 * (fa + z)
+                    c1 = float(_cut(c, _count_below(c, t1), t1, 0.0, max(a - 1, 0.0)))
+                    c2 = float(_cut(c, _count_below(c, t2), t2, a + 1, s - 2.0))
+                    c3[r, 0] = c1 if a >= 1 else -1.0
+                    c3[r, 1] = a
+                    c3[r, 2] = c2 if a + 1 <= s - 2 else s + 1.0
+            sax[r] = split_axis
+            dx = _row_max(mx) >= (1.0 - decided) * z
+            dy = _row_max(my) >= (1.0 - decided) * z
+            if dx and not dy:
+                amp[r, 0], amp[r, 1] = 0.0, 1.0
+            elif dy and not dx:
+                amp[r, 0], amp[r, 1] = 1.0, 0.0
+            else:
+                amp[r, 0], amp[r, 1] = diag, diag
+        if search and inw and not _listed(vir, vjr, nv, li, lj):
+            vir[nv] = li
+            vjr[nv] = lj
+            vn[r] = nv + 1
+            visited[j0] += 1
