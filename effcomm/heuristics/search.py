@@ -178,7 +178,7 @@ class HeuristicSearch(HeuristicTwoPhase):
         if not wk.all():
             sel = np.flatnonzero(wk)
             for name in _FIELDS:
-                # compact in place in the store's buffer (see _store_append)
+                # compact in place in the store's buffer (see _store_extend)
                 kept = getattr(self, name)[sel]
                 buf = self._buf[name]
                 buf[: sel.size] = kept
@@ -277,49 +277,64 @@ class HeuristicSearch(HeuristicTwoPhase):
         mux, muy = self.wx[rows] / lam, self.wy[rows] / lam
         ox = np.rint(px) - self.R
         oy = np.rint(py) - self.R
-        idx = self._idx[None, :]
-        lx = -0.5 * lam[:, None] * (ox[:, None] + idx - mux[:, None]) ** 2
-        ly = -0.5 * lam[:, None] * (oy[:, None] + idx - muy[:, None]) ** 2
         hh, ww, h = self.config.height, self.config.width, self.h
         sup = np.stack([
             np.maximum(np.ceil(px - h), 0.0) - ox, np.minimum(np.floor(px + h), hh) - ox,
             np.maximum(np.ceil(py - h), 0.0) - oy, np.minimum(np.floor(py + h), ww) - oy,
         ], axis=1)
-        lx[(idx < sup[:, 0:1]) | (idx > sup[:, 1:2])] = _NEG
-        ly[(idx < sup[:, 2:3]) | (idx > sup[:, 3:4])] = _NEG
-        wx = np.exp(lx - lx.max(axis=1, keepdims=True))  # weights, largest 1 (0 outside the support)
-        wy = np.exp(ly - ly.max(axis=1, keepdims=True))
-        wx[wx < _W_FLOOR] = 0.0
-        wy[wy < _W_FLOOR] = 0.0
-        n, vcap = rows.size, self.vi.shape[1]
-        fresh = {
-            "wrow": rows, "Px": wx, "Py": wy, "ox": ox, "oy": oy, "sup": sup,
-            "vi": np.zeros((n, vcap), dtype=np.int8), "vj": np.zeros((n, vcap), dtype=np.int8),
-            "vn": np.zeros(n, dtype=np.int64),
-            "cut": np.zeros((n, 2)), "c3": np.zeros((n, 3)),
-            "sax": np.full(n, -1, dtype=np.int64), "amp": np.zeros((n, 2)),
-        }
-        base = self.wrow.size
-        self._store_append(fresh)
+        new = self._store_extend(rows.size)  # views of the new store rows
+        new["wrow"][:] = rows
+        new["ox"][:], new["oy"][:], new["sup"][:] = ox, oy, sup
+        if self.backend == "numba":
+            from effcomm.heuristics import search_kernels as kern
+
+            # log-weights minus their maximum, clamped at -700 (exp stays on numpy's fast path; the
+            # clamped entries are below _W_FLOOR either way), exponentiated in place by numpy
+            kern.entry_log_weights(new["Px"], new["Py"], ox, oy, mux, muy, lam, sup)
+            for w in (new["Px"], new["Py"]):
+                np.exp(w, out=w)
+                w[w < _W_FLOOR] = 0.0
+        else:
+            idx = self._idx[None, :]
+            lx = -0.5 * lam[:, None] * (ox[:, None] + idx - mux[:, None]) ** 2
+            ly = -0.5 * lam[:, None] * (oy[:, None] + idx - muy[:, None]) ** 2
+            lx[(idx < sup[:, 0:1]) | (idx > sup[:, 1:2])] = _NEG
+            ly[(idx < sup[:, 2:3]) | (idx > sup[:, 3:4])] = _NEG
+            for w, lg in ((new["Px"], lx), (new["Py"], ly)):  # weights, largest 1 (0 outside the support)
+                np.exp(lg - lg.max(axis=1, keepdims=True), out=w)
+                w[w < _W_FLOOR] = 0.0
+        new["vi"][:] = 0
+        new["vj"][:] = 0
+        new["vn"][:] = 0
+        new["cut"][:] = 0.0
+        new["c3"][:] = 0.0
+        new["sax"][:] = -1
+        new["amp"][:] = 0.0
         self.win[rows] = True
         if self.search:
-            # The episode goes on: g is not at rint(p⁽ᵗ⁻¹⁾).
-            self._visit(base + np.arange(n), rows, px, py)
+            # The episode goes on: g is not at rint(p⁽ᵗ⁻¹⁾), window cell (R, R) of every new row.
+            new["vi"][:, 0] = self.R
+            new["vj"][:, 0] = self.R
+            new["vn"][:] = 1
+            self.vis_total[rows] += 1
 
-    def _store_append(self, fresh: dict[str, np.ndarray]) -> None:
-        """Append rows to the phase-2 store. Each field is a prefix view of a buffer with spare rows
-        (doubled when full), so entering episodes do not copy the whole store every step."""
+    def _store_extend(self, n: int) -> dict[str, np.ndarray]:
+        """Add ``n`` rows (uninitialised) to the phase-2 store and return views of them. Each field is a
+        prefix view of a buffer with spare rows (doubled when full), so entering episodes do not copy
+        the whole store every step."""
         n_old = self.wrow.shape[0]
-        n_new = n_old + fresh["wrow"].shape[0]
+        n_new = n_old + n
+        views = {}
         for name in _FIELDS:
-            add = fresh[name]
+            cur = getattr(self, name)
             buf = self._buf.get(name)
-            if buf is None or buf.shape[0] < n_new or buf.shape[1:] != add.shape[1:]:
-                grown = np.empty((max(2 * n_new, 1024),) + add.shape[1:], dtype=add.dtype)
-                grown[:n_old] = getattr(self, name)
+            if buf is None or buf.shape[0] < n_new or buf.shape[1:] != cur.shape[1:]:
+                grown = np.empty((max(2 * n_new, 1024),) + cur.shape[1:], dtype=cur.dtype)
+                grown[:n_old] = cur
                 self._buf[name] = buf = grown
-            buf[n_old:n_new] = add
             setattr(self, name, buf[:n_new])
+            views[name] = buf[n_old:n_new]
+        return views
 
     def _grow_visited(self) -> None:
         """Double the capacity of the visited lists (``vi``, ``vj``)."""
@@ -357,10 +372,11 @@ class HeuristicSearch(HeuristicTwoPhase):
                     plus[sp] = _parity_plus(self._idx, self.c3[sp])
                 lose = plus == (c < 0.0)[:, None]
                 w *= np.where(lose, f[:, None], 1.0)
-                w *= 1.0 / w.max(axis=1, keepdims=True)
-                w[w < _W_FLOOR] = 0.0
         else:
             self._add_gaussian(px, py, mh, rows)
+        for w in (self.Px, self.Py):  # largest weight exactly 1 again (ξ may have cut the largest)
+            w /= w.max(axis=1, keepdims=True)
+            w[w < _W_FLOOR] = 0.0
 
     def _residual_factors(self, amp: np.ndarray, mh: np.ndarray) -> tuple[np.ndarray, ...]:
         """Per-axis log-likelihood gains ``c`` of the ``+A`` cells and the factors ``exp(-|c|)``.

@@ -109,16 +109,19 @@ def _clip(x: float, lo: float, hi: float) -> float:
 
 
 @njit(inline="always", **_JIT)
-def _cumsum_count(m: np.ndarray, out: np.ndarray, target: float) -> int:
-    """``out = np.cumsum(m)``; returns ``(out < target).sum()``."""
+def _cumsum_count(m: np.ndarray, out: np.ndarray, target: float) -> tuple[int, float]:
+    """``out = np.cumsum(m)``; returns ``(out < target).sum()`` and ``m.max()``."""
     acc = m[0]
     out[0] = acc
     q = acc < target
+    mx = acc
     for i in range(1, m.shape[0]):
-        acc = acc + m[i]
+        v = m[i]
+        acc = acc + v
         out[i] = acc
         q += acc < target
-    return q
+        mx = v if v > mx else mx
+    return q, mx
 
 
 @njit(inline="always", **_JIT)
@@ -162,34 +165,36 @@ def _top(e: np.ndarray, kk: int, order: np.ndarray, vals: np.ndarray) -> None:
 
 @njit(inline="always", **_JIT)
 def _xi_row(wx: np.ndarray, wy: np.ndarray, sup: np.ndarray, bx0: float, bx1: float, by0: float,
-            by1: float, xi: bool, new: np.ndarray) -> None:
+            by1: float, xi: bool) -> None:
     """search.HeuristicSearch._xi_update for one row: the new support, and zero weight outside it."""
     s0, s1, s2, s3 = sup[0], sup[1], sup[2], sup[3]
-    new[0] = max(s0, bx0) if xi else s0
-    new[1] = min(s1, bx1) if xi else s1
-    new[2] = max(s2, by0) if xi else s2
-    new[3] = min(s3, by1) if xi else s3
+    n0 = max(s0, bx0) if xi else s0
+    n1 = min(s1, bx1) if xi else s1
+    n2 = max(s2, by0) if xi else s2
+    n3 = min(s3, by1) if xi else s3
     y_in = (s2 >= by0) and (s3 <= by1)
     x_in = (s0 >= bx0) and (s1 <= bx1)
     if not xi and y_in:
         if bx0 <= s0:
-            new[0] = max(s0, bx1 + 1)
+            n0 = max(s0, bx1 + 1)
         elif bx1 >= s1:
-            new[1] = min(s1, bx0 - 1)
+            n1 = min(s1, bx0 - 1)
     if not xi and not y_in and x_in:
         if by0 <= s2:
-            new[2] = max(s2, by1 + 1)
+            n2 = max(s2, by1 + 1)
         elif by1 >= s3:
-            new[3] = min(s3, by0 - 1)
-    if new[0] != s0 or new[1] != s1 or new[2] != s2 or new[3] != s3:
+            n3 = min(s3, by0 - 1)
+    if n0 != s0 or n1 != s1:
         for i in range(wx.shape[0]):
             fi = float(i)
-            if fi < new[0] or fi > new[1]:
+            if fi < n0 or fi > n1:
                 wx[i] = 0.0
-            if fi < new[2] or fi > new[3]:
+    if n2 != s2 or n3 != s3:
+        for i in range(wy.shape[0]):
+            fi = float(i)
+            if fi < n2 or fi > n3:
                 wy[i] = 0.0
-        for q in range(4):
-            sup[q] = new[q]
+    sup[0], sup[1], sup[2], sup[3] = n0, n1, n2, n3
 
 
 @njit(inline="always", **_JIT)
@@ -213,11 +218,54 @@ W_FLOOR = 1e-150
 
 
 @njit(inline="always", **_JIT)
-def _renormalize_row(w: np.ndarray) -> None:
-    inv = 1.0 / _row_max(w)
-    for i in range(w.shape[0]):
-        v = w[i] * inv
-        w[i] = v if v >= W_FLOOR else 0.0
+def _finish_row(w: np.ndarray, mx: float) -> tuple[float, int]:
+    """Rescale a row to a largest weight of exactly 1 (``w /= mx``, skipped when ``mx == 1``), set the
+    weights below W_FLOOR to 0, and return the row's sum (numpy's pairwise order, :func:`_row_sum`)
+    and the first index of the largest weight (``np.argmax``; -1 if no weight is 1 after all).
+    Written as separate branch-free loops, which the compiler vectorises."""
+    n = w.shape[0]
+    if mx != 1.0:
+        for i in range(n):
+            w[i] = w[i] / mx
+    first = n
+    for i in range(n):
+        v = w[i]
+        v = v if v >= W_FLOOR else 0.0
+        w[i] = v
+        c = i if v == 1.0 else n
+        first = c if c < first else first
+    return _row_sum(w), (first if first < n else -1)
+
+
+@njit(**_JIT)
+def entry_log_weights(
+    wx: np.ndarray,
+    wy: np.ndarray,
+    ox: np.ndarray,
+    oy: np.ndarray,
+    mux: np.ndarray,
+    muy: np.ndarray,
+    lam: np.ndarray,
+    sup: np.ndarray,
+) -> None:
+    """Entry into phase 2: ``w = max(l - max(l), -700)`` with ``l = -Λ(o + i - μ)²/2`` inside the support
+    (``-inf`` outside) per axis, as search.HeuristicSearch._enter computes them before ``exp``."""
+    m, s = wx.shape
+    for r in range(m):
+        hl = -0.5 * lam[r]
+        for w, o, mu, lo, hi in ((wx[r], ox[r], mux[r], sup[r, 0], sup[r, 1]), (wy[r], oy[r], muy[r], sup[r, 2], sup[r, 3])):
+            mx = -np.inf
+            for i in range(s):
+                fi = float(i)
+                if fi < lo or fi > hi:
+                    v = -np.inf
+                else:
+                    t = (o + fi) - mu
+                    v = hl * (t * t)
+                w[i] = v
+                mx = max(mx, v)
+            for i in range(s):
+                w[i] = max(w[i] - mx, -700.0)
 
 
 @njit(**_JIT)
@@ -254,12 +302,12 @@ def update(
             bx1 = np.floor(px[r] + h) - ox[r]
             by0 = np.ceil(py[r] - h) - oy[r]
             by1 = np.floor(py[r] + h) - oy[r]
-            _xi_row(wxr, wyr, sup[r], bx0, bx1, by0, by1, xi[r], new)
+            _xi_row(wxr, wyr, sup[r], bx0, bx1, by0, by1, xi[r])
         if residual:
             _residual_row(wxr, cx[r], fx[r], cut[r, 0], c3[r], sax[r] == 0)
             _residual_row(wyr, cy[r], fy[r], cut[r, 1], c3[r], sax[r] == 1)
-            _renormalize_row(wxr)
-            _renormalize_row(wyr)
+            _finish_row(wxr, _row_max(wxr))
+            _finish_row(wyr, _row_max(wyr))
 
 
 @njit(**_JIT)
@@ -324,17 +372,20 @@ def step(
                 bx1 = np.floor(px[j0] + h) - ox[r]
                 by0 = np.ceil(py[j0] - h) - oy[r]
                 by1 = np.floor(py[j0] + h) - oy[r]
-                _xi_row(exr, eyr, sup[r], bx0, bx1, by0, by1, xi[j0], new)
+                _xi_row(exr, eyr, sup[r], bx0, bx1, by0, by1, xi[j0])
             if residual:
                 _residual_row(exr, cx[j0], fx[j0], cut[r, 0], c3[r], sax[r] == 0)
                 _residual_row(eyr, cy[j0], fy[j0], cut[r, 1], c3[r], sax[r] == 1)
-                _renormalize_row(exr)
-                _renormalize_row(eyr)
-        zx = _row_sum(exr)
-        zy = _row_sum(eyr)
+            zx, bi = _finish_row(exr, _row_max(exr))
+            zy, bj = _finish_row(eyr, _row_max(eyr))
+        else:  # rows whose largest weight is already exactly 1 (just entered, or updated by numpy)
+            zx, bi = _finish_row(exr, 1.0)
+            zy, bj = _finish_row(eyr, 1.0)
+        if bi < 0:
+            bi = _argmax(exr)
+        if bj < 0:
+            bj = _argmax(eyr)
         # -- the most probable unvisited cell (exact; search._rank_pairs) --------------------------------
-        bi = _argmax(exr)
-        bj = _argmax(eyr)
         if search and _listed(vir, vjr, nv, bi, bj):
             b = 0
             while b < n_buckets and V_BUCKETS[b] < nv:
@@ -386,7 +437,7 @@ def step(
                 else:
                     mm, lo, hi, lo_o, hi_o = my, sup[r, 2], sup[r, 3], sup[r, 0], sup[r, 1]
                     o_cut, o_oth, p_cut, p_oth, size_cut, size_oth = oy[r], ox[r], py[j0], px[j0], width, height
-                q = _cumsum_count(mm, c, 0.5 * z)
+                q, _ = _cumsum_count(mm, c, 0.5 * z)
                 ct = _cut(c, q, 0.5 * z, lo, max(hi - 1, lo))
                 e = abs(c[ct] / z - 0.5) if hi > lo else np.inf
                 a = o_cut + ct
@@ -436,9 +487,11 @@ def step(
                 z -= w
             # -- the symbol map of the next step (search.HeuristicSearch._symbol_map) ----------------------
             z = max(z, 1e-300)
+            m_max = (0.0, 0.0)
             for axis in range(2):
                 mm = mx if axis == 0 else my
-                q = _cumsum_count(mm, c, 0.5 * z)
+                q, mmax = _cumsum_count(mm, c, 0.5 * z)
+                m_max = (mmax, m_max[1]) if axis == 0 else (m_max[0], mmax)
                 cut[r, axis] = _cut(c, q, 0.5 * z, 0.0, s - 2.0)
                 if split_axis == axis:
                     a = split_cut
@@ -451,8 +504,8 @@ def step(
                     c3[r, 1] = a
                     c3[r, 2] = c2 if a + 1 <= s - 2 else s + 1.0
             sax[r] = split_axis
-            dx = _row_max(mx) >= (1.0 - decided) * z
-            dy = _row_max(my) >= (1.0 - decided) * z
+            dx = m_max[0] >= (1.0 - decided) * z
+            dy = m_max[1] >= (1.0 - decided) * z
             if dx and not dy:
                 amp[r, 0], amp[r, 1] = 0.0, 1.0
             elif dy and not dx:
