@@ -191,6 +191,9 @@ def failure_probability(
         else:
             assert isinstance(policy, str)
             jobs = [(policy, config, seed, start, stop) for start, stop in ranges]
+            warm_up = getattr(policy_obj, "warm_up", None)
+            if callable(warm_up):
+                warm_up(config)  # e.g. compiled kernels, loaded once here and inherited by the workers
             init = _tune_malloc if tune_malloc else None
             with ProcessPoolExecutor(max_workers=workers, initializer=init) as pool:
                 for (start, stop), out in zip(ranges, pool.map(_worker, jobs), strict=True):

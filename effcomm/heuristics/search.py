@@ -132,6 +132,19 @@ class HeuristicSearch(HeuristicTwoPhase):
         if not 0.0 <= self.split_below <= 1.0:
             raise ValueError(f"split_below must be in [0, 1], got {split_below!r}")
 
+    def warm_up(self, config: GuideScoutConfig) -> None:
+        """Load (or compile, the first time) the compiled kernels by playing a few episodes, so that
+        worker processes forked afterwards start with them (the evaluator calls this)."""
+        if self.backend != "numba" or not self.active:
+            return
+        from effcomm.evaluation import run_episodes
+
+        twin = HeuristicSearch(
+            self.search, self.residual, self.xi_split, self.split_below,
+            self.options.gain, self.options.power, self.backend,
+        )
+        run_episodes(twin, config, 0, 0, 256)
+
     @property
     def active(self) -> bool:
         """Whether any option is on (all off: exactly HC (2 Phase))."""
@@ -193,13 +206,19 @@ class HeuristicSearch(HeuristicTwoPhase):
         rows = self.wrow
         i = obs.gx[rows] - self.ox
         j = obs.gy[rows] - self.oy
-        plus_x = i > self.cut[:, 0]
-        plus_y = j > self.cut[:, 1]
-        for axis, plus, c in ((0, plus_x, i), (1, plus_y, j)):
-            sp = np.flatnonzero(self.sax == axis)
-            if sp.size:
-                plus[sp] = (c[sp, None] > self.c3[sp]).sum(axis=1) % 2 == 1
-        sx, sy = np.where(plus_x, 1.0, -1.0), np.where(plus_y, 1.0, -1.0)
+        if self.backend == "numba":
+            from effcomm.heuristics import search_kernels as kern
+
+            sx, sy = np.empty(rows.size), np.empty(rows.size)
+            kern.symbol_signs(i, j, self.cut, self.c3, self.sax, sx, sy)
+        else:
+            plus_x = i > self.cut[:, 0]
+            plus_y = j > self.cut[:, 1]
+            for axis, plus, c in ((0, plus_x, i), (1, plus_y, j)):
+                sp = np.flatnonzero(self.sax == axis)
+                if sp.size:
+                    plus[sp] = (c[sp, None] > self.c3[sp]).sum(axis=1) % 2 == 1
+            sx, sy = np.where(plus_x, 1.0, -1.0), np.where(plus_y, 1.0, -1.0)
         m[rows] = self.amp[:, 0] * sx + 1j * (self.amp[:, 1] * sy)
         return m
 

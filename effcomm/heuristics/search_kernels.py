@@ -238,6 +238,26 @@ def _finish_row(w: np.ndarray, mx: float) -> tuple[float, int]:
 
 
 @njit(**_JIT)
+def symbol_signs(
+    i: np.ndarray, j: np.ndarray, cut: np.ndarray, c3: np.ndarray, sax: np.ndarray, sx: np.ndarray, sy: np.ndarray
+) -> None:
+    """The guide's per-axis signs (±1) of the treasure's window cell ``(i, j)`` under each store row's
+    symbol map (search.HeuristicSearch.guide)."""
+    for r in range(i.shape[0]):
+        for axis in range(2):
+            c = i[r] if axis == 0 else j[r]
+            if sax[r] == axis:
+                plus = (c > c3[r, 0]) ^ (c > c3[r, 1]) ^ (c > c3[r, 2])
+            else:
+                plus = c > cut[r, axis]
+            v = 1.0 if plus else -1.0
+            if axis == 0:
+                sx[r] = v
+            else:
+                sy[r] = v
+
+
+@njit(**_JIT)
 def entry_log_weights(
     wx: np.ndarray,
     wy: np.ndarray,
