@@ -113,11 +113,27 @@ def run_episodes(
     return game.outcomes
 
 
-def episode_chunks(episodes: int, chunk_size: int) -> Iterator[tuple[int, int]]:
-    """Episode ranges of whole blocks (``chunk_size`` is rounded up to a multiple of BLOCK)."""
-    chunk_size = -(-chunk_size // BLOCK) * BLOCK
-    for start in range(0, episodes, chunk_size):
-        yield start, min(start + chunk_size, episodes)
+def episode_chunks(episodes: int, chunk_size: int, workers: int = 1) -> Iterator[tuple[int, int]]:
+    """Episode ranges of whole blocks, at most ``chunk_size`` (rounded up to whole blocks of BLOCK)
+    episodes each. With ``workers > 1`` the number of chunks is a multiple of ``workers`` and the
+    blocks are spread evenly over them (chunks differ by at most one block), so that no worker is
+    left with one chunk more than the others at the end. The result never depends on the chunks.
+
+    :param episodes: number of episodes.
+    :param chunk_size: the largest chunk, in episodes.
+    :param workers: worker processes that will share the chunks.
+    """
+    n_blocks = -(-episodes // BLOCK)
+    per_chunk = max(1, -(-chunk_size // BLOCK))
+    n_chunks = -(-n_blocks // per_chunk)
+    if workers > 1:
+        n_chunks = min(n_blocks, -(-n_chunks // workers) * workers)
+    base, extra = divmod(n_blocks, n_chunks)
+    block = 0
+    for c in range(n_chunks):
+        size = base + (1 if c < extra else 0)
+        yield block * BLOCK, min((block + size) * BLOCK, episodes)
+        block += size
 
 
 def _worker(args: tuple[str, GuideScoutConfig, int, int, int]) -> EpisodeOutcomes:
@@ -173,7 +189,7 @@ def failure_probability(
         policy_obj = policy
         if workers > 1:
             raise ValueError("workers > 1 needs the policy as a spec string")
-    ranges = list(episode_chunks(episodes, chunk_size))
+    ranges = list(episode_chunks(episodes, chunk_size, workers))
     bar = None
     if progress:
         from tqdm.auto import tqdm

@@ -192,10 +192,14 @@ class HeuristicSearch(HeuristicTwoPhase):
             sel = np.flatnonzero(wk)
             for name in _FIELDS:
                 # compact in place in the store's buffer (see _store_extend)
-                kept = getattr(self, name)[sel]
-                buf = self._buf[name]
-                buf[: sel.size] = kept
-                setattr(self, name, buf[: sel.size])
+                cur = getattr(self, name)
+                if self.backend == "numba":
+                    from effcomm.heuristics import search_kernels as kern
+
+                    kern.compact_rows(cur.view(np.uint8).reshape(cur.shape[0], -1), sel)  # rows as bytes
+                else:
+                    cur[: sel.size] = cur[sel]
+                setattr(self, name, self._buf[name][: sel.size])
         self.wrow[...] = (np.cumsum(mask) - 1)[self.wrow]
 
     def guide(self, obs: GuideObservation) -> np.ndarray:

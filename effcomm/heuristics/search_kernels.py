@@ -18,8 +18,10 @@ episodes with the same outcomes (tested in ``tests/test_search.py``):
   and passed in (numba's ``exp`` differs from numpy's in the last bit for a few per cent of inputs).
 
 The one documented difference: the exact best-unvisited search breaks *exact* ties between equally
-probable cells by the lower window index, where the numpy reference's ``argpartition`` leaves the
-order of tied entries to the selection algorithm (ties have probability zero for continuous noise).
+probable cells by the lower window index and takes the candidate rank pairs of each row's own number of
+visited cells, where the numpy reference pools rows into buckets of visited counts and its
+``argpartition`` leaves the order of tied entries to the selection algorithm (the best cell is the
+same unless two cells are exactly equally probable, which has probability zero for continuous noise).
 """
 
 from __future__ import annotations
@@ -28,8 +30,6 @@ import numpy as np
 from numba import njit
 
 _NEG = -np.inf
-#: Must equal search._V_BUCKETS (checked there).
-V_BUCKETS = np.array([0, 2, 5, 11, 23, 47, 95], dtype=np.int64)
 
 
 @njit(inline="always", cache=True, error_model="numpy")
@@ -109,19 +109,17 @@ def _clip(x: float, lo: float, hi: float) -> float:
 
 
 @njit(inline="always", **_JIT)
-def _cumsum_count(m: np.ndarray, out: np.ndarray, target: float) -> tuple[int, float]:
-    """``out = np.cumsum(m)``; returns ``(out < target).sum()`` and ``m.max()``."""
-    acc = m[0]
-    out[0] = acc
-    q = acc < target
-    mx = acc
-    for i in range(1, m.shape[0]):
-        v = m[i]
-        acc = acc + v
+def _cumsum(m: np.ndarray, out: np.ndarray, start: int) -> None:
+    """``out = np.cumsum(m)``, recomputed from index ``start`` on (``out[:start]`` is up to date)."""
+    if start == 0:
+        acc = m[0]
+        out[0] = acc
+        start = 1
+    else:
+        acc = out[start - 1]
+    for i in range(start, m.shape[0]):
+        acc = acc + m[i]
         out[i] = acc
-        q += acc < target
-        mx = v if v > mx else mx
-    return q, mx
 
 
 @njit(inline="always", **_JIT)
@@ -235,6 +233,16 @@ def _finish_row(w: np.ndarray, mx: float) -> tuple[float, int]:
         c = i if v == 1.0 else n
         first = c if c < first else first
     return _row_sum(w), (first if first < n else -1)
+
+
+@njit(**_JIT)
+def compact_rows(a: np.ndarray, sel: np.ndarray) -> None:
+    """``a[:len(sel)] = a[sel]`` in place, for increasing ``sel`` (rows only move towards the front)."""
+    for k in range(sel.shape[0]):
+        r = sel[k]
+        if r != k:
+            for q in range(a.shape[1]):
+                a[k, q] = a[r, q]
 
 
 @njit(**_JIT)
@@ -378,11 +386,11 @@ def step(
     new = np.empty(4)
     mx = np.empty(s)
     my = np.empty(s)
-    c = np.empty(s)
+    cum_x = np.empty(s)  # cumulative marginals, shared by the ξ split and the symbol map
+    cum_y = np.empty(s)
     order_x = np.empty(s, dtype=np.int64)
     order_y = np.empty(s, dtype=np.int64)
     vals = np.empty(s)
-    n_buckets = V_BUCKETS.shape[0]
     for r in range(r0, r1):
         j0 = r - r0
         exr, eyr, vir, vjr, nv = ex[r], ey[r], vi[r], vj[r], vn[r]
@@ -407,10 +415,7 @@ def step(
             bj = _argmax(eyr)
         # -- the most probable unvisited cell (exact; search._rank_pairs) --------------------------------
         if search and _listed(vir, vjr, nv, bi, bj):
-            b = 0
-            while b < n_buckets and V_BUCKETS[b] < nv:
-                b += 1
-            v = V_BUCKETS[b] if b < n_buckets else nv
+            v = nv  # the reference pools rows into buckets v >= nv; the best cell is the same
             kk = min(v + 1, s)
             _top(exr, kk, order_x, vals)
             _top(eyr, kk, order_y, vals)
@@ -446,19 +451,21 @@ def step(
                 acc += w
             z = z - acc
         # -- ξ split (search.HeuristicSearch._split) --------------------------------------------------------
-        if want_split and bw < split_below * z:
+        do_split = want_split and bw < split_below * z
+        if do_split:
+            _cumsum(mx, cum_x, 0)
+            _cumsum(my, cum_y, 0)
             best = np.inf
             out_x = out_y = out_cut = 0.0
             out_axis = 0
             for axis in range(2):
                 if axis == 0:
-                    mm, lo, hi, lo_o, hi_o = mx, sup[r, 0], sup[r, 1], sup[r, 2], sup[r, 3]
+                    c, lo, hi, lo_o, hi_o = cum_x, sup[r, 0], sup[r, 1], sup[r, 2], sup[r, 3]
                     o_cut, o_oth, p_cut, p_oth, size_cut, size_oth = ox[r], oy[r], px[j0], py[j0], height, width
                 else:
-                    mm, lo, hi, lo_o, hi_o = my, sup[r, 2], sup[r, 3], sup[r, 0], sup[r, 1]
+                    c, lo, hi, lo_o, hi_o = cum_y, sup[r, 2], sup[r, 3], sup[r, 0], sup[r, 1]
                     o_cut, o_oth, p_cut, p_oth, size_cut, size_oth = oy[r], ox[r], py[j0], px[j0], width, height
-                q, _ = _cumsum_count(mm, c, 0.5 * z)
-                ct = _cut(c, q, 0.5 * z, lo, max(hi - 1, lo))
+                ct = _cut(c, _count_below(c, 0.5 * z), 0.5 * z, lo, max(hi - 1, lo))
                 e = abs(c[ct] / z - 0.5) if hi > lo else np.inf
                 a = o_cut + ct
                 cand0 = a - h
@@ -499,20 +506,25 @@ def step(
         li = int(_clip(li_f, 0.0, s - 1.0))
         lj = int(_clip(lj_f, 0.0, s - 1.0))
         if residual:
+            excluded = False
             if search and inw and not _listed(vir, vjr, nv, li, lj):
                 # the landing cell is excluded next step if the episode goes on
                 w = exr[li] * eyr[lj]
                 mx[li] -= w
                 my[lj] -= w
                 z -= w
+                excluded = True
+            if not do_split:
+                _cumsum(mx, cum_x, 0)
+                _cumsum(my, cum_y, 0)
+            elif excluded:  # only the entries from the landing cell on change
+                _cumsum(mx, cum_x, li)
+                _cumsum(my, cum_y, lj)
             # -- the symbol map of the next step (search.HeuristicSearch._symbol_map) ----------------------
             z = max(z, 1e-300)
-            m_max = (0.0, 0.0)
             for axis in range(2):
-                mm = mx if axis == 0 else my
-                q, mmax = _cumsum_count(mm, c, 0.5 * z)
-                m_max = (mmax, m_max[1]) if axis == 0 else (m_max[0], mmax)
-                cut[r, axis] = _cut(c, q, 0.5 * z, 0.0, s - 2.0)
+                c = cum_x if axis == 0 else cum_y
+                cut[r, axis] = _cut(c, _count_below(c, 0.5 * z), 0.5 * z, 0.0, s - 2.0)
                 if split_axis == axis:
                     a = split_cut
                     fa = c[int(a)]
@@ -524,8 +536,8 @@ def step(
                     c3[r, 1] = a
                     c3[r, 2] = c2 if a + 1 <= s - 2 else s + 1.0
             sax[r] = split_axis
-            dx = m_max[0] >= (1.0 - decided) * z
-            dy = m_max[1] >= (1.0 - decided) * z
+            dx = _row_max(mx) >= (1.0 - decided) * z
+            dy = _row_max(my) >= (1.0 - decided) * z
             if dx and not dy:
                 amp[r, 0], amp[r, 1] = 0.0, 1.0
             elif dy and not dx:
