@@ -1,8 +1,11 @@
 """Speed of the batched evaluator: 10⁶ episodes of a scheme, wall time and peak memory.
 
-Run: ``.venv/bin/python benchmarks/bench_eval.py [--policy hc-2phase] [--episodes 1000000] [--workers 2]``.
+Run: ``.venv/bin/python benchmarks/bench_eval.py [--policy hc-2phase hc-search] [--episodes 1000000]
+[--workers 2] [--repeat 3]``.
 Prints one JSON line per run with wall seconds, episodes per second and the peak resident memory of
-the process tree (this process plus its workers), as reported by ``getrusage``.
+the process tree (this process plus its workers), as reported by ``getrusage``. A scheme's one-time
+set-up in the process (``warm_up``: for HC (Search), importing numba and loading its compiled kernels
+from the cache, about 0.5 s) is done first and reported as ``warm_up_s``, outside ``wall_s``.
 """
 
 from __future__ import annotations
@@ -12,8 +15,26 @@ import json
 import resource
 import time
 
+import numpy as np
+
 from effcomm.envs import GuideScoutConfig
 from effcomm.evaluation import EvalResult, failure_probability
+from effcomm.policies import make_policy
+
+
+def calibration_s() -> float:
+    """Seconds for a fixed numpy workload on one core (3000 × exp of 65 536 floats, best of 3): the
+    speed of the machine at the moment, to compare runs taken at different times (a shared virtual
+    machine's speed drifts; about 1.3 s on this 2-core machine at its fastest)."""
+    a = np.linspace(-1.0, 0.0, 65536)
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(3000):
+            np.exp(a, out=a)
+            a *= -0.5
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def main() -> None:
@@ -24,44 +45,66 @@ def main() -> None:
     ap.add_argument("--steps-max", type=int, default=45)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--chunk-size", type=int, default=65536)
+    ap.add_argument("--repeat", type=int, default=1, help="runs per policy, interleaved; a summary gives the best")
     ap.add_argument(
         "--no-tune-malloc", action="store_true", help="keep glibc's default allocator settings (effcomm.allocator)"
     )
     args = ap.parse_args()
     cfg = GuideScoutConfig(snr_db=args.snr_db, steps_max=args.steps_max)
+    warm: dict[str, float] = {}
     for spec in args.policy:
+        # One-time, per-process set-up (compiled kernels: importing numba and loading its cache) is
+        # timed on its own and not counted in wall_s, like the imports of the package itself.
         t0 = time.perf_counter()
-        r = failure_probability(
-            spec,
-            cfg,
-            args.episodes,
-            seed=0,
-            workers=args.workers,
-            chunk_size=args.chunk_size,
-            tune_malloc=not args.no_tune_malloc,
-        )
-        wall = time.perf_counter() - t0
-        assert isinstance(r, EvalResult)
-        self_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        child_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-        print(
-            json.dumps(
-                {
-                    "policy": spec,
-                    "episodes": args.episodes,
-                    "workers": args.workers,
-                    "tune_malloc": not args.no_tune_malloc,
-                    "snr_db": args.snr_db,
-                    "steps_max": args.steps_max,
-                    "wall_s": round(wall, 3),
-                    "episodes_per_s": round(args.episodes / wall),
-                    "peak_rss_main_mb": round(self_kb / 1024, 1),
-                    "peak_rss_worker_mb": round(child_kb / 1024, 1),
-                    "p_fail": r.p_fail,
-                    "mean_steps": r.mean_steps,
-                }
+        warm_up = getattr(make_policy(spec), "warm_up", None)
+        if callable(warm_up):
+            warm_up(cfg)
+        warm[spec] = time.perf_counter() - t0
+    best: dict[str, float] = {}
+    for _ in range(args.repeat):
+        for spec in args.policy:
+            t0 = time.perf_counter()
+            r = failure_probability(
+                spec,
+                cfg,
+                args.episodes,
+                seed=0,
+                workers=args.workers,
+                chunk_size=args.chunk_size,
+                tune_malloc=not args.no_tune_malloc,
             )
-        )
+            wall = time.perf_counter() - t0
+            best[spec] = min(best.get(spec, float("inf")), wall)
+            assert isinstance(r, EvalResult)
+            self_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+            child_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+            print(
+                json.dumps(
+                    {
+                        "policy": spec,
+                        "episodes": args.episodes,
+                        "workers": args.workers,
+                        "tune_malloc": not args.no_tune_malloc,
+                        "snr_db": args.snr_db,
+                        "steps_max": args.steps_max,
+                        "wall_s": round(wall, 3),
+                        "warm_up_s": round(warm[spec], 3),
+                        "episodes_per_s": round(args.episodes / wall),
+                        "peak_rss_main_mb": round(self_kb / 1024, 1),
+                        "peak_rss_worker_mb": round(child_kb / 1024, 1),
+                        "p_fail": r.p_fail,
+                        "mean_steps": r.mean_steps,
+                    }
+                ),
+                flush=True,
+            )
+    first = args.policy[0]
+    summary = {
+        "best_wall_s": {k: round(v, 3) for k, v in best.items()},
+        f"ratio_to_{first}": {k: round(v / best[first], 2) for k, v in best.items()},
+        "calibration_s": round(calibration_s(), 3),
+    }
+    print(json.dumps(summary))
 
 
 if __name__ == "__main__":

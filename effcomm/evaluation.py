@@ -98,6 +98,7 @@ def run_episodes(
     """
     game = GuideScoutGame.from_seed(config, seed, start, stop, compute_reward=False)
     policy.reset(stop - start, config)
+    mark_finished = getattr(policy, "mark_finished", None)
     for _ in range(config.steps_max):
         m = policy.guide(game.guide_observation())
         game.transmit(m)
@@ -110,6 +111,8 @@ def run_episodes(
             break
         if keep is not None:
             policy.keep(keep)
+        elif mark_finished is not None and game.n_live < game.n_running:
+            mark_finished(~game.live)  # ended, not yet dropped: their actions are ignored
     return game.outcomes
 
 

@@ -7,7 +7,9 @@ moves the scout; when episodes end, ``keep(mask)`` drops their rows from the pol
 only o₂ = (m̂, p, ξ); a scheme that assumes extra shared knowledge (the heuristics assume the scout knows
 the guide's gain d, as the paper does) must say so in its docstring.
 
-A policy may also define ``warm_up(config)``: the evaluator calls it once before it starts worker
+A policy may also define ``mark_finished(mask)``: between drops the evaluator passes the mask of rows
+whose episodes have ended (their messages and actions are ignored until ``keep`` drops them), so that a
+policy can skip their work. And ``warm_up(config)``: the evaluator calls it once before it starts worker
 processes (which fork from it), for one-time work such as loading compiled kernels.
 
 Policies are named by a spec string: a registered name (``hc-mmse``, ``hc-2phase``, …) or the path of

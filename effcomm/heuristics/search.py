@@ -180,8 +180,15 @@ class HeuristicSearch(HeuristicTwoPhase):
         self.sax = np.zeros(0, dtype=np.int64)
         self.amp = np.zeros((0, 2))
         self._buf: dict[str, np.ndarray] = {}  # the buffers behind the store's fields
+        self._finished: np.ndarray | None = None  # rows whose episodes ended (mark_finished)
+
+    def mark_finished(self, finished: np.ndarray) -> None:
+        """Rows whose episodes have ended (until the next :meth:`keep`): the compiled backend skips
+        their phase-2 work (the game ignores their actions)."""
+        self._finished = finished
 
     def keep(self, mask: np.ndarray) -> None:
+        self._finished = None
         wk = mask[self.wrow]
         super().keep(mask)
         idx = np.flatnonzero(mask)
@@ -245,7 +252,10 @@ class HeuristicSearch(HeuristicTwoPhase):
         targets = []
         if n_old and fused:  # rows are independent: the old rows' step may run before _enter
             targets.append(self._step_compiled(0, n_old, obs, update=True))
-        new = np.flatnonzero(self.scout_phase2 & ~self.win)
+        entering = self.scout_phase2 & ~self.win
+        if compiled and self._finished is not None:
+            entering &= ~self._finished  # an ended episode does not start phase 2 (it is ignored)
+        new = np.flatnonzero(entering)
         if new.size:
             self._enter(new, obs)
         rows = self.wrow
@@ -591,6 +601,7 @@ class HeuristicSearch(HeuristicTwoPhase):
         rows = self.wrow[r0:r1]
         m = rows.size
         px, py, xi = obs.px[rows], obs.py[rows], obs.xi[rows]
+        skip = self._finished[rows] if self._finished is not None else np.zeros(m, dtype=bool)
         if update:
             cx, cy, fx, fy = self._residual_factors(self.amp[r0:r1], obs.mhat[rows])
         else:
@@ -606,7 +617,8 @@ class HeuristicSearch(HeuristicTwoPhase):
         params = (self.split_below, self.h, float(c.k), float(c.height), float(c.width), _DIAG, _DECIDED)
         kern.step(
             self.Px, self.Py, self.ox, self.oy, self.sup, self.vi, self.vj, self.vn, self.cut, self.c3,
-            self.sax, self.amp, r0, r1, px, py, xi, cx, cy, fx, fy, flags, params, tx, ty, split, visited,
+            self.sax, self.amp, r0, r1, px, py, xi, skip, cx, cy, fx, fy, flags, params, tx, ty, split,
+            visited,
         )
         self.splits[rows] += split
         self.vis_total[rows] += visited

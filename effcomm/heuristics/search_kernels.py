@@ -17,11 +17,9 @@ episodes with the same outcomes (tested in ``tests/test_search.py``):
 * the only transcendental function, ``exp`` (one per row and axis per step), is evaluated by numpy
   and passed in (numba's ``exp`` differs from numpy's in the last bit for a few per cent of inputs).
 
-The one documented difference: the exact best-unvisited search breaks *exact* ties between equally
-probable cells by the lower window index and takes the candidate rank pairs of each row's own number of
-visited cells, where the numpy reference pools rows into buckets of visited counts and its
-``argpartition`` leaves the order of tied entries to the selection algorithm (the best cell is the
-same unless two cells are exactly equally probable, which has probability zero for continuous noise).
+The one documented difference: the best unvisited cell is found by a different exact search
+(:func:`_best_unvisited`) than the reference's rank pairs, so the two may pick different cells when two
+cells are *exactly* equally probable (probability zero for continuous noise; never seen in the tests).
 """
 
 from __future__ import annotations
@@ -138,27 +136,6 @@ def _cut(c: np.ndarray, q: int, target: float, lo: float, hi: float) -> int:
     if abs(c[qm] - target) < abs(c[qi] - target):
         return qm
     return qi
-
-
-@njit(inline="always", **_JIT)
-def _top(e: np.ndarray, kk: int, order: np.ndarray, vals: np.ndarray) -> None:
-    """Indices of the ``kk`` largest entries of ``e``, largest first, exact ties by lower index
-    (one pass with an insertion buffer)."""
-    t = 0
-    for i in range(e.shape[0]):
-        v = e[i]
-        if t == kk and not v > vals[kk - 1]:
-            continue
-        p = t if t < kk else kk - 1  # insert at p: shift the smaller entries down
-        while p > 0 and v > vals[p - 1]:
-            if p < kk:
-                vals[p] = vals[p - 1]
-                order[p] = order[p - 1]
-            p -= 1
-        vals[p] = v
-        order[p] = i
-        if t < kk:
-            t += 1
 
 
 @njit(inline="always", **_JIT)
@@ -338,6 +315,42 @@ def update(
             _finish_row(wyr, _row_max(wyr))
 
 
+@njit(inline="always", **_JIT)
+def _best_unvisited(
+    ex: np.ndarray, ey: np.ndarray, vir: np.ndarray, vjr: np.ndarray, nv: int, bj: int
+) -> tuple[int, int]:
+    """The most probable cell ``(i, j)`` not on the visited list (weights ``ex[i]·ey[j]``; ``bj`` is the
+    index of the largest ``ey``, which is 1). In a window row ``i`` without visited cells the best cell
+    is ``(i, bj)``; the few rows with visited cells are scanned with their visited columns masked out.
+    Exact (search.HeuristicSearch._best_unvisited finds the same cell by rank pairs; the two can differ
+    only between exactly equally probable cells)."""
+    s = ex.shape[0]
+    vrows = np.uint64(0)
+    for q in range(nv):
+        vrows |= np.uint64(1) << np.uint64(vir[q])
+    best_w = -1.0
+    best_i = best_j = 0
+    for i in range(s):
+        if (vrows >> np.uint64(i)) & np.uint64(1) == np.uint64(0):
+            w = ex[i] * ey[bj]
+            if w > best_w:
+                best_w = w
+                best_i, best_j = i, bj
+    for i in range(s):
+        if (vrows >> np.uint64(i)) & np.uint64(1) == np.uint64(1):
+            vcols = np.uint64(0)
+            for q in range(nv):
+                if vir[q] == i:
+                    vcols |= np.uint64(1) << np.uint64(vjr[q])
+            for j in range(s):
+                if (vcols >> np.uint64(j)) & np.uint64(1) == np.uint64(0):
+                    w = ex[i] * ey[j]
+                    if w > best_w:
+                        best_w = w
+                        best_i, best_j = i, j
+    return best_i, best_j
+
+
 @njit(**_JIT)
 def step(
     ex: np.ndarray,
@@ -357,6 +370,7 @@ def step(
     px: np.ndarray,
     py: np.ndarray,
     xi: np.ndarray,
+    skip: np.ndarray,
     cx: np.ndarray,
     cy: np.ndarray,
     fx: np.ndarray,
@@ -373,6 +387,7 @@ def step(
     move, the landing cell, the next symbol map). Inputs and outputs other than the store are indexed
     ``r - r0``.
 
+    :param skip: rows whose episodes have ended: left as they are, target = current position.
     :param flags: ``(do_update, context, search, residual, want_split)``.
     :param params: ``(split_below, h, k, height, width, diag, decided)``.
     :param tx: the move's target (output, with ``ty``).
@@ -388,11 +403,12 @@ def step(
     my = np.empty(s)
     cum_x = np.empty(s)  # cumulative marginals, shared by the ξ split and the symbol map
     cum_y = np.empty(s)
-    order_x = np.empty(s, dtype=np.int64)
-    order_y = np.empty(s, dtype=np.int64)
-    vals = np.empty(s)
     for r in range(r0, r1):
         j0 = r - r0
+        if skip[j0]:
+            tx[j0] = px[j0]
+            ty[j0] = py[j0]
+            continue
         exr, eyr, vir, vjr, nv = ex[r], ey[r], vi[r], vj[r], vn[r]
         if do_update:
             if context:
@@ -415,22 +431,7 @@ def step(
             bj = _argmax(eyr)
         # -- the most probable unvisited cell (exact; search._rank_pairs) --------------------------------
         if search and _listed(vir, vjr, nv, bi, bj):
-            v = nv  # the reference pools rows into buckets v >= nv; the best cell is the same
-            kk = min(v + 1, s)
-            _top(exr, kk, order_x, vals)
-            _top(eyr, kk, order_y, vals)
-            best_w = 0.0
-            have = False
-            for a in range(min(v + 1, s)):
-                for bb in range(min((v + 1) // (a + 1), s)):
-                    ci, cj = order_x[a], order_y[bb]
-                    w = exr[ci] * eyr[cj]
-                    if _listed(vir, vjr, nv, ci, cj):
-                        w = -1.0
-                    if not have or w > best_w:
-                        best_w = w
-                        bi, bj = ci, cj
-                        have = True
+            bi, bj = _best_unvisited(exr, eyr, vir, vjr, nv, bj)
         bw = exr[bi] * eyr[bj]
         t_x = ox[r] + bi
         t_y = oy[r] + bj
