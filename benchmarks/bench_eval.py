@@ -45,9 +45,13 @@ def main() -> None:
     ap.add_argument("--steps-max", type=int, default=45)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--chunk-size", type=int, default=65536)
-    ap.add_argument("--repeat", type=int, default=1, help="runs per policy, interleaved; a summary gives the best")
     ap.add_argument(
-        "--no-tune-malloc", action="store_true", help="keep glibc's default allocator settings (effcomm.allocator)"
+        "--repeat", type=int, default=1, help="runs per policy, interleaved; a summary gives the best"
+    )
+    ap.add_argument(
+        "--no-tune-malloc",
+        action="store_true",
+        help="keep glibc's default allocator settings (effcomm.allocator)",
     )
     args = ap.parse_args()
     cfg = GuideScoutConfig(snr_db=args.snr_db, steps_max=args.steps_max)

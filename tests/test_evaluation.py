@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from effcomm.allocator import tune_malloc
 from effcomm.envs import GuideScoutConfig
-from effcomm.evaluation import failure_probability, wilson_interval
+from effcomm.envs.streams import BLOCK
+from effcomm.evaluation import episode_chunks, failure_probability, run_episodes, wilson_interval
+from effcomm.policies import make_policy
 
 CFG = GuideScoutConfig(snr_db=-4.0, steps_max=30)
 
@@ -23,6 +26,66 @@ def test_bit_identical_across_chunks_and_workers():
     for chunk, workers in ((1, 1), (4096, 2), (8192, 2), (100000, 1)):
         other = failure_probability("hc-2phase", CFG, 10000, seed=5, chunk_size=chunk, workers=workers)
         assert _fields(other) == _fields(base)
+
+
+@pytest.mark.parametrize(
+    ("episodes", "chunk", "workers"),
+    [(1_000_000, 65536, 2), (1_000_000, 65536, 1), (10000, 4096, 2), (4096, 4096, 3), (100, 65536, 2),
+     (123457, 30000, 3)],
+)
+def test_episode_chunks_are_whole_blocks_spread_evenly(episodes, chunk, workers):
+    ranges = list(episode_chunks(episodes, chunk, workers))
+    assert ranges[0][0] == 0 and ranges[-1][1] == episodes
+    assert all(a == b for (_, a), (b, _) in zip(ranges, ranges[1:], strict=False))
+    assert all(start % BLOCK == 0 for start, _ in ranges)
+    blocks = [-(-(stop - start) // BLOCK) for start, stop in ranges]
+    assert max(blocks) - min(blocks) <= 1
+    assert max(blocks) <= max(1, -(-chunk // BLOCK))
+    n_blocks = -(-episodes // BLOCK)
+    if workers > 1:  # a multiple of the workers, unless there are too few blocks for that
+        assert len(ranges) % workers == 0 or len(ranges) == n_blocks
+
+
+def test_tune_malloc_changes_no_result():
+    tune_malloc()
+    assert tune_malloc()  # idempotent; True on glibc Linux (the CI machine)
+    a = failure_probability("hc-2phase", CFG, 4096, seed=3, tune_malloc=False)
+    b = failure_probability("hc-2phase", CFG, 4096, seed=3, tune_malloc=True)
+    assert _fields(a) == _fields(b)
+
+
+def test_mark_finished_is_called_only_for_ended_rows():
+    """Between drops the evaluator tells a policy which rows have ended, and only those."""
+    calls = []
+
+    class Spy:
+        def __init__(self):
+            self.inner = make_policy("hc-2phase")
+            self.name = "spy"
+
+        def reset(self, n, config):
+            self.inner.reset(n, config)
+
+        def guide(self, obs):
+            return self.inner.guide(obs)
+
+        def scout(self, obs):
+            return self.inner.scout(obs)
+
+        def keep(self, mask):
+            self.inner.keep(mask)
+
+        def mark_finished(self, finished):
+            game = hook.game
+            ended = game.outcomes.steps[game.ids] > 0  # the outcome of an ended episode is recorded
+            np.testing.assert_array_equal(finished, ended)
+            calls.append(int(finished.sum()))
+
+    def hook(game, policy, m, a):
+        hook.game = game
+
+    run_episodes(Spy(), CFG, 0, 0, 4096, on_step=hook)
+    assert calls and all(0 < c < 4096 for c in calls)
 
 
 def test_seed_changes_episodes_and_prefix_treasures_are_shared():

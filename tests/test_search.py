@@ -52,9 +52,34 @@ def test_each_option_switches_and_power_is_bounded():
     assert full_r.failures < base_r.failures
 
 
+@pytest.mark.parametrize("snr", [-5.0, -2.5, 0.0])
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"residual": False}, {"search": False}, {"xi_split": False}, {"residual": False, "search": False},
+     {"split_below": 0.6}],
+)
+def test_compiled_backend_plays_the_numpy_reference_exactly(snr, options):
+    """The numba kernels are a faster implementation of the same scheme: episode for episode, the same
+    steps, arrivals and powers as the whole-array numpy reference (backend="numpy")."""
+    cfg = GuideScoutConfig(snr_db=snr)
+    a = run_episodes(HeuristicSearch(backend="numpy", **options), cfg, 21, 0, 2048)
+    b = run_episodes(HeuristicSearch(backend="numba", **options), cfg, 21, 0, 2048)
+    np.testing.assert_array_equal(a.steps, b.steps)
+    np.testing.assert_array_equal(a.arrived, b.arrived)
+    np.testing.assert_array_equal(a.power_sum, b.power_sum)
+    np.testing.assert_array_equal(a.power_max, b.power_max)
+
+
+def test_workers_and_warm_up_change_no_result():
+    cfg = GuideScoutConfig(snr_db=-2.5)
+    a = failure_probability("hc-search", cfg, 8192, seed=4, workers=1, chunk_size=4096)
+    b = failure_probability("hc-search", cfg, 8192, seed=4, workers=2, chunk_size=4096)
+    assert (a.failures, a.mean_steps, a.mean_power) == (b.failures, b.mean_steps, b.mean_power)
+
+
 def test_options_are_validated():
     for spec in ["hc-search:search=maybe", "hc-search:split_below=2", "hc-search:residual=ternary",
-                 "hc-search:unknown=1"]:
+                 "hc-search:unknown=1", "hc-search:backend=cuda"]:
         with pytest.raises(ValueError):
             make_policy(spec)
 

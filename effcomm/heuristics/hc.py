@@ -129,6 +129,9 @@ class HeuristicTwoPhase:
         self.d_used = np.zeros(n)
         self.guide_phase2 = np.zeros(n, dtype=bool)
         self.scout_phase2 = np.zeros(n, dtype=bool)
+        #: Row indices whose Gaussian statistics (Λ, weighted sums) the next scout step leaves unchanged
+        #: (None: all are updated); set by subclasses whose later messages are not HC messages.
+        self.frozen: np.ndarray | None = None
 
     def keep(self, mask: np.ndarray) -> None:
         idx = np.flatnonzero(mask)
@@ -173,6 +176,8 @@ class HeuristicTwoPhase:
         inv_d = 1.0 / d
         # MVU estimate ĝ = p + m̂/d from this message; its precision per axis is 2d²/σ_z².
         precision = (2.0 / self.noise_var) * (d * d)
+        if self.frozen is not None:
+            precision[self.frozen] = 0.0  # rows whose statistics a subclass keeps as they are
         self.lam += precision
         self.wx += precision * (px + obs.mhat.real * inv_d)
         self.wy += precision * (py + obs.mhat.imag * inv_d)

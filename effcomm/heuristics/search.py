@@ -67,7 +67,7 @@ _V_BUCKETS = (0, 2, 5, 11, 23, 47, 95)
 #: An axis whose largest marginal probability exceeds 1 − _DECIDED gets no power.
 _DECIDED = 1e-12
 #: Fields of the phase-2 store (one row per episode in the grid-posterior phase, in episode order).
-_FIELDS = ("wrow", "Px", "Py", "ox", "oy", "sup", "vi", "vj", "vn", "cut", "c3", "sax", "amp")
+_FIELDS = ("wrow", "Px", "Py", "ox", "oy", "sup", "vi", "vj", "vn", "cut", "c3", "sax", "amp", "mode")
 
 
 def _as_bool(value: bool | str, name: str) -> bool:
@@ -179,6 +179,7 @@ class HeuristicSearch(HeuristicTwoPhase):
         self.c3 = np.zeros((0, 3))
         self.sax = np.zeros(0, dtype=np.int64)
         self.amp = np.zeros((0, 2))
+        self.mode = np.zeros((0, 2), dtype=np.int64)  # first index of the largest weight (numba backend)
         self._buf: dict[str, np.ndarray] = {}  # the buffers behind the store's fields
         self._finished: np.ndarray | None = None  # rows whose episodes ended (mark_finished)
 
@@ -238,20 +239,17 @@ class HeuristicSearch(HeuristicTwoPhase):
         if not self.active:
             return super().scout(obs)
         old = self.wrow.copy()
-        if self.residual:
-            # HC's sufficient statistics are not fed the residual symbols (they are not HC messages).
-            saved = (self.lam[old], self.wx[old], self.wy[old])
+        # HC's sufficient statistics are not fed the residual symbols (they are not HC messages).
+        self.frozen = old if self.residual else None
         ax, ay = super().scout(obs)
-        if self.residual:
-            self.lam[old], self.wx[old], self.wy[old] = saved
+        self.frozen = None
         compiled = self.backend == "numba"
         fused = compiled and self.residual  # the compiled step folds _update into the same pass
         n_old = old.size
         if n_old and not fused:
             self._update(old, obs)
-        targets = []
         if n_old and fused:  # rows are independent: the old rows' step may run before _enter
-            targets.append(self._step_compiled(0, n_old, obs, update=True))
+            self._step_compiled(0, n_old, obs, True, ax, ay)
         entering = self.scout_phase2 & ~self.win
         if compiled and self._finished is not None:
             entering &= ~self._finished  # an ended episode does not start phase 2 (it is ignored)
@@ -259,17 +257,15 @@ class HeuristicSearch(HeuristicTwoPhase):
         if new.size:
             self._enter(new, obs)
         rows = self.wrow
-        if rows.size:
-            if compiled:
-                start = n_old if fused else 0
-                if rows.size > start:
-                    targets.append(self._step_compiled(start, rows.size, obs, update=False))
-                tx = np.concatenate([t[0] for t in targets])
-                ty = np.concatenate([t[1] for t in targets])
-            else:
-                tx, ty = self._choose(rows, obs.px[rows], obs.py[rows])
-            ax[rows] = tx - obs.px[rows]
-            ay[rows] = ty - obs.py[rows]
+        if compiled:
+            start = n_old if fused else 0
+            if rows.size > start:
+                self._step_compiled(start, rows.size, obs, False, ax, ay)
+        elif rows.size:
+            px, py = obs.px[rows], obs.py[rows]
+            tx, ty = self._choose(rows, px, py)
+            ax[rows] = tx - px
+            ay[rows] = ty - py
         return ax, ay
 
     def diagnostics(self) -> dict[str, np.ndarray]:
@@ -343,6 +339,7 @@ class HeuristicSearch(HeuristicTwoPhase):
         new["c3"][:] = 0.0
         new["sax"][:] = -1
         new["amp"][:] = 0.0
+        new["mode"][:] = 0
         self.win[rows] = True
         if self.search:
             # The episode goes on: g is not at rint(p⁽ᵗ⁻¹⁾), window cell (R, R) of every new row.
@@ -515,7 +512,8 @@ class HeuristicSearch(HeuristicTwoPhase):
                     ci, cj = ordx[:, pa], ordy[:, pb]
                     r = sel[:, None]
                     w = ex[r, ci] * ey[r, cj]
-                    hit = (self.vi[sel][:, None, :] == ci[:, :, None]) & (self.vj[sel][:, None, :] == cj[:, :, None])
+                    hit = self.vi[sel][:, None, :] == ci[:, :, None]
+                    hit &= self.vj[sel][:, None, :] == cj[:, :, None]
                     hit &= np.arange(self.vi.shape[1])[None, None, :] < self.vn[sel][:, None, None]
                     hit = hit.any(axis=2)
                     w[hit] = -1.0
@@ -551,8 +549,6 @@ class HeuristicSearch(HeuristicTwoPhase):
     def _choose(self, rows: np.ndarray, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Target of the move (best unvisited cell or a ξ-split position) for every store row; records
         the landing cell and computes the symbol map of the next step."""
-        if self.backend == "numba":
-            return self._choose_compiled(rows, px, py)
         ex, ey = self.Px, self.Py
         zx, zy = ex.sum(axis=1), ey.sum(axis=1)
         m = rows.size
@@ -593,36 +589,31 @@ class HeuristicSearch(HeuristicTwoPhase):
             self._visit(ar, rows, land_x, land_y)
         return tx, ty
 
-    def _step_compiled(self, r0: int, r1: int, obs: ScoutObservation, update: bool) -> tuple[np.ndarray, ...]:
+    def _step_compiled(
+        self, r0: int, r1: int, obs: ScoutObservation, update: bool, ax: np.ndarray, ay: np.ndarray
+    ) -> None:
         """Store rows ``r0 … r1-1`` by the compiled kernel: with ``update`` (residual on) :meth:`_update`
-        and :meth:`_choose` in one pass, else :meth:`_choose` (same results as the numpy methods)."""
+        and :meth:`_choose` in one pass, else :meth:`_choose` (same results as the numpy methods); the
+        actions of those episodes are written into ``ax``, ``ay``."""
         from effcomm.heuristics import search_kernels as kern
 
-        rows = self.wrow[r0:r1]
-        m = rows.size
-        px, py, xi = obs.px[rows], obs.py[rows], obs.xi[rows]
-        skip = self._finished[rows] if self._finished is not None else np.zeros(m, dtype=bool)
+        m = r1 - r0
         if update:
-            cx, cy, fx, fy = self._residual_factors(self.amp[r0:r1], obs.mhat[rows])
+            cx, cy, fx, fy = self._residual_factors(self.amp[r0:r1], obs.mhat[self.wrow[r0:r1]])
         else:
             cx = cy = fx = fy = np.zeros(m)
         if self.search and int(self.vn[r0:r1].max()) >= self.vi.shape[1]:
             self._grow_visited()
-        tx, ty = np.empty(m), np.empty(m)
-        split = np.zeros(m, dtype=np.int64)
-        visited = np.zeros(m, dtype=np.int64)
+        skip = self._finished if self._finished is not None else np.zeros(obs.px.size, dtype=bool)
         c = self.config
         want_split = self.xi_split and c.context and self.t < c.steps_max
         flags = (update, bool(c.context), self.search, self.residual, bool(want_split))
         params = (self.split_below, self.h, float(c.k), float(c.height), float(c.width), _DIAG, _DECIDED)
         kern.step(
             self.Px, self.Py, self.ox, self.oy, self.sup, self.vi, self.vj, self.vn, self.cut, self.c3,
-            self.sax, self.amp, r0, r1, px, py, xi, skip, cx, cy, fx, fy, flags, params, tx, ty, split,
-            visited,
+            self.sax, self.amp, self.mode, self.wrow, r0, r1, obs.px, obs.py, obs.xi, skip, cx, cy, fx, fy,
+            flags, params, ax, ay, self.splits, self.vis_total,
         )
-        self.splits[rows] += split
-        self.vis_total[rows] += visited
-        return tx, ty
 
     @staticmethod
     def _nearest_cut(c: np.ndarray, target: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

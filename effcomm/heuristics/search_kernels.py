@@ -27,10 +27,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+# numpy's float semantics (no ZeroDivisionError checks); helpers are inlined into the kernels
+_kernel = njit(cache=True, error_model="numpy")
+_inline = njit(inline="always", cache=True, error_model="numpy")
+
 _NEG = -np.inf
 
 
-@njit(inline="always", cache=True, error_model="numpy")
+@_inline
 def _row_sum(a: np.ndarray) -> float:
     """Sum of a contiguous row in numpy's pairwise order (rows of at most 128 entries)."""
     n = a.shape[0]
@@ -60,10 +64,7 @@ def _row_sum(a: np.ndarray) -> float:
     return res
 
 
-_JIT = {"cache": True, "error_model": "numpy"}  # numpy's float semantics (no ZeroDivisionError checks)
-
-
-@njit(inline="always", **_JIT)
+@_inline
 def _row_max(a: np.ndarray) -> float:
     """``a.max()`` (exact in any order; four accumulators so the loop pipelines)."""
     n = a.shape[0]
@@ -81,7 +82,7 @@ def _row_max(a: np.ndarray) -> float:
     return max(max(m0, m1), max(m2, m3))
 
 
-@njit(inline="always", **_JIT)
+@_inline
 def _argmax(a: np.ndarray) -> int:
     """``np.argmax``: the first index of the largest entry."""
     mx = _row_max(a)
@@ -91,7 +92,7 @@ def _argmax(a: np.ndarray) -> int:
     return 0
 
 
-@njit(inline="always", **_JIT)
+@_inline
 def _listed(vir: np.ndarray, vjr: np.ndarray, n: int, i: int, j: int) -> bool:
     """Whether window cell ``(i, j)`` is among the first ``n`` entries of a visited list."""
     for q in range(n):
@@ -100,13 +101,13 @@ def _listed(vir: np.ndarray, vjr: np.ndarray, n: int, i: int, j: int) -> bool:
     return False
 
 
-@njit(inline="always", **_JIT)
+@_inline
 def _clip(x: float, lo: float, hi: float) -> float:
     """``np.clip`` for scalars: ``min(max(x, lo), hi)`` (``hi`` when ``lo > hi``)."""
     return min(max(x, lo), hi)
 
 
-@njit(inline="always", **_JIT)
+@_inline
 def _cumsum(m: np.ndarray, out: np.ndarray, start: int) -> None:
     """``out = np.cumsum(m)``, recomputed from index ``start`` on (``out[:start]`` is up to date)."""
     if start == 0:
@@ -120,7 +121,7 @@ def _cumsum(m: np.ndarray, out: np.ndarray, start: int) -> None:
         out[i] = acc
 
 
-@njit(inline="always", **_JIT)
+@_inline
 def _count_below(c: np.ndarray, target: float) -> int:
     q = 0
     for i in range(c.shape[0]):
@@ -128,7 +129,7 @@ def _count_below(c: np.ndarray, target: float) -> int:
     return q
 
 
-@njit(inline="always", **_JIT)
+@_inline
 def _cut(c: np.ndarray, q: int, target: float, lo: float, hi: float) -> int:
     """search.HeuristicSearch._nearest_cut for one row, given ``q = (c < target).sum()``."""
     qi = int(_clip(float(q), lo, hi))
@@ -138,9 +139,10 @@ def _cut(c: np.ndarray, q: int, target: float, lo: float, hi: float) -> int:
     return qi
 
 
-@njit(inline="always", **_JIT)
-def _xi_row(wx: np.ndarray, wy: np.ndarray, sup: np.ndarray, bx0: float, bx1: float, by0: float,
-            by1: float, xi: bool) -> None:
+@_inline
+def _xi_row(
+    wx: np.ndarray, wy: np.ndarray, sup: np.ndarray, bx0: float, bx1: float, by0: float, by1: float, xi: bool
+) -> None:
     """search.HeuristicSearch._xi_update for one row: the new support, and zero weight outside it."""
     s0, s1, s2, s3 = sup[0], sup[1], sup[2], sup[3]
     n0 = max(s0, bx0) if xi else s0
@@ -172,7 +174,7 @@ def _xi_row(wx: np.ndarray, wy: np.ndarray, sup: np.ndarray, bx0: float, bx1: fl
     sup[0], sup[1], sup[2], sup[3] = n0, n1, n2, n3
 
 
-@njit(inline="always", **_JIT)
+@_inline
 def _residual_row(w: np.ndarray, c: float, f: float, cut: float, c3: np.ndarray, split: bool) -> None:
     """Multiply the side of the symbol map that the symbol speaks against by ``f = exp(-|c|)``."""
     lose_plus = c < 0.0
@@ -186,13 +188,52 @@ def _residual_row(w: np.ndarray, c: float, f: float, cut: float, c3: np.ndarray,
         w[i] *= f if plus == lose_plus else 1.0
 
 
+@_inline
+def _plus(i: int, cut: float, c3: np.ndarray, split: bool) -> bool:
+    """Whether window cell ``i`` is on the ``+A`` side of an axis's symbol map."""
+    fi = float(i)
+    if split:
+        return (fi > c3[0]) ^ (fi > c3[1]) ^ (fi > c3[2])
+    return fi > cut
+
+
+@_inline
+def _update_axis(
+    w: np.ndarray, residual: bool, c: float, f: float, cut: float, c3: np.ndarray, split: bool, mode: int
+) -> tuple[float, int]:
+    """One axis of search.HeuristicSearch._update after ξ (the residual symbol, the rescaling to a
+    largest weight of 1, the floor); returns the row's sum and the first index of its largest weight.
+
+    ``mode`` is that index before the update (weight 1). When it keeps its weight (ξ did not cut it and
+    the symbol speaks for its side) the largest weight stays 1 there, so the rescaling is the identity
+    and only the multiplied side can fall below the floor: one pass instead of three."""
+    intact = w[mode] == 1.0
+    if residual and f != 1.0:
+        lose_plus = c < 0.0
+        if intact and _plus(mode, cut, c3, split) != lose_plus:
+            a0, a1, a2 = c3[0], c3[1], c3[2]
+            for i in range(w.shape[0]):
+                fi = float(i)
+                if split:
+                    plus = (fi > a0) ^ (fi > a1) ^ (fi > a2)
+                else:
+                    plus = fi > cut
+                v = w[i] * (f if plus == lose_plus else 1.0)
+                w[i] = v if v >= W_FLOOR else 0.0
+            return _row_sum(w), mode
+        _residual_row(w, c, f, cut, c3, split)
+    elif intact:
+        return _row_sum(w), mode
+    return _finish_row(w, _row_max(w))
+
+
 #: Weights below this (relative to the largest, 1) are set to 0: such a cell holds less than 1e-150 of
 #: the mass, and products of two weights then never reach the slow subnormal range. Must equal
 #: search._W_FLOOR.
 W_FLOOR = 1e-150
 
 
-@njit(inline="always", **_JIT)
+@_inline
 def _finish_row(w: np.ndarray, mx: float) -> tuple[float, int]:
     """Rescale a row to a largest weight of exactly 1 (``w /= mx``, skipped when ``mx == 1``), set the
     weights below W_FLOOR to 0, and return the row's sum (numpy's pairwise order, :func:`_row_sum`)
@@ -212,7 +253,7 @@ def _finish_row(w: np.ndarray, mx: float) -> tuple[float, int]:
     return _row_sum(w), (first if first < n else -1)
 
 
-@njit(**_JIT)
+@_kernel
 def compact_rows(a: np.ndarray, sel: np.ndarray) -> None:
     """``a[:len(sel)] = a[sel]`` in place, for increasing ``sel`` (rows only move towards the front)."""
     for k in range(sel.shape[0]):
@@ -222,9 +263,15 @@ def compact_rows(a: np.ndarray, sel: np.ndarray) -> None:
                 a[k, q] = a[r, q]
 
 
-@njit(**_JIT)
+@_kernel
 def symbol_signs(
-    i: np.ndarray, j: np.ndarray, cut: np.ndarray, c3: np.ndarray, sax: np.ndarray, sx: np.ndarray, sy: np.ndarray
+    i: np.ndarray,
+    j: np.ndarray,
+    cut: np.ndarray,
+    c3: np.ndarray,
+    sax: np.ndarray,
+    sx: np.ndarray,
+    sy: np.ndarray,
 ) -> None:
     """The guide's per-axis signs (±1) of the treasure's window cell ``(i, j)`` under each store row's
     symbol map (search.HeuristicSearch.guide)."""
@@ -242,7 +289,7 @@ def symbol_signs(
                 sy[r] = v
 
 
-@njit(**_JIT)
+@_kernel
 def entry_log_weights(
     wx: np.ndarray,
     wy: np.ndarray,
@@ -258,7 +305,8 @@ def entry_log_weights(
     m, s = wx.shape
     for r in range(m):
         hl = -0.5 * lam[r]
-        for w, o, mu, lo, hi in ((wx[r], ox[r], mux[r], sup[r, 0], sup[r, 1]), (wy[r], oy[r], muy[r], sup[r, 2], sup[r, 3])):
+        axes = ((wx[r], ox[r], mux[r], sup[r, 0], sup[r, 1]), (wy[r], oy[r], muy[r], sup[r, 2], sup[r, 3]))
+        for w, o, mu, lo, hi in axes:
             mx = -np.inf
             for i in range(s):
                 fi = float(i)
@@ -273,7 +321,7 @@ def entry_log_weights(
                 w[i] = max(w[i] - mx, -700.0)
 
 
-@njit(**_JIT)
+@_kernel
 def update(
     wx: np.ndarray,
     wy: np.ndarray,
@@ -299,7 +347,6 @@ def update(
     supports (:func:`_xi_row`); with ``residual``, the symbol's likelihood (``c = 4·A·m̂/σ_z²`` per
     axis and ``f = exp(-|c|)``, computed by numpy) and the renormalisation to a largest weight of 1."""
     m, s = wx.shape
-    new = np.empty(4)
     for r in range(m):
         wxr, wyr = wx[r], wy[r]
         if context:
@@ -315,7 +362,7 @@ def update(
             _finish_row(wyr, _row_max(wyr))
 
 
-@njit(inline="always", **_JIT)
+@_inline
 def _best_unvisited(
     ex: np.ndarray, ey: np.ndarray, vir: np.ndarray, vjr: np.ndarray, nv: int, bj: int
 ) -> tuple[int, int]:
@@ -351,7 +398,7 @@ def _best_unvisited(
     return best_i, best_j
 
 
-@njit(**_JIT)
+@_kernel
 def step(
     ex: np.ndarray,
     ey: np.ndarray,
@@ -365,6 +412,8 @@ def step(
     c3: np.ndarray,
     sax: np.ndarray,
     amp: np.ndarray,
+    mode: np.ndarray,
+    wrow: np.ndarray,
     r0: int,
     r1: int,
     px: np.ndarray,
@@ -377,51 +426,49 @@ def step(
     fy: np.ndarray,
     flags: tuple[bool, bool, bool, bool, bool],
     params: tuple[float, float, float, float, float, float, float],
-    tx: np.ndarray,
-    ty: np.ndarray,
-    split: np.ndarray,
-    visited: np.ndarray,
+    ax: np.ndarray,
+    ay: np.ndarray,
+    splits: np.ndarray,
+    visits: np.ndarray,
 ) -> None:
     """One phase-2 step of store rows ``r0 … r1-1``: with ``do_update``, search.HeuristicSearch._update
     (ξ, the residual symbol, the renormalisation; see :func:`update`), then _choose (the target of the
-    move, the landing cell, the next symbol map). Inputs and outputs other than the store are indexed
-    ``r - r0``.
+    move, the landing cell, the next symbol map). ``cx``, ``cy``, ``fx``, ``fy`` are indexed ``r - r0``;
+    the observation (``px``, ``py``, ``xi``), ``skip`` and the outputs by the episode row ``wrow[r]``.
 
-    :param skip: rows whose episodes have ended: left as they are, target = current position.
+    :param mode: per row and axis, the first index of the largest weight (1), kept up to date here.
+    :param skip: episode rows that have ended: their store rows are left as they are (action 0).
     :param flags: ``(do_update, context, search, residual, want_split)``.
     :param params: ``(split_below, h, k, height, width, diag, decided)``.
-    :param tx: the move's target (output, with ``ty``).
-    :param split: incremented where a ξ split was taken (output).
-    :param visited: incremented where the landing cell joined the visited list (output; the caller
+    :param ax: the scout's action (output, with ``ay``).
+    :param splits: incremented where a ξ split was taken (output).
+    :param visits: incremented where the landing cell joined the visited list (output; the caller
         guarantees the lists' capacity).
     """
     do_update, context, search, residual, want_split = flags
     split_below, h, k, height, width, diag, decided = params
     s = ex.shape[1]
-    new = np.empty(4)
     mx = np.empty(s)
     my = np.empty(s)
     cum_x = np.empty(s)  # cumulative marginals, shared by the ξ split and the symbol map
     cum_y = np.empty(s)
     for r in range(r0, r1):
         j0 = r - r0
-        if skip[j0]:
-            tx[j0] = px[j0]
-            ty[j0] = py[j0]
+        er = wrow[r]
+        if skip[er]:
+            ax[er] = 0.0
+            ay[er] = 0.0
             continue
         exr, eyr, vir, vjr, nv = ex[r], ey[r], vi[r], vj[r], vn[r]
         if do_update:
             if context:
-                bx0 = np.ceil(px[j0] - h) - ox[r]
-                bx1 = np.floor(px[j0] + h) - ox[r]
-                by0 = np.ceil(py[j0] - h) - oy[r]
-                by1 = np.floor(py[j0] + h) - oy[r]
-                _xi_row(exr, eyr, sup[r], bx0, bx1, by0, by1, xi[j0])
-            if residual:
-                _residual_row(exr, cx[j0], fx[j0], cut[r, 0], c3[r], sax[r] == 0)
-                _residual_row(eyr, cy[j0], fy[j0], cut[r, 1], c3[r], sax[r] == 1)
-            zx, bi = _finish_row(exr, _row_max(exr))
-            zy, bj = _finish_row(eyr, _row_max(eyr))
+                bx0 = np.ceil(px[er] - h) - ox[r]
+                bx1 = np.floor(px[er] + h) - ox[r]
+                by0 = np.ceil(py[er] - h) - oy[r]
+                by1 = np.floor(py[er] + h) - oy[r]
+                _xi_row(exr, eyr, sup[r], bx0, bx1, by0, by1, xi[er])
+            zx, bi = _update_axis(exr, residual, cx[j0], fx[j0], cut[r, 0], c3[r], sax[r] == 0, mode[r, 0])
+            zy, bj = _update_axis(eyr, residual, cy[j0], fy[j0], cut[r, 1], c3[r], sax[r] == 1, mode[r, 1])
         else:  # rows whose largest weight is already exactly 1 (just entered, or updated by numpy)
             zx, bi = _finish_row(exr, 1.0)
             zy, bj = _finish_row(eyr, 1.0)
@@ -429,6 +476,8 @@ def step(
             bi = _argmax(exr)
         if bj < 0:
             bj = _argmax(eyr)
+        mode[r, 0] = bi
+        mode[r, 1] = bj
         # -- the most probable unvisited cell (exact; search._rank_pairs) --------------------------------
         if search and _listed(vir, vjr, nv, bi, bj):
             bi, bj = _best_unvisited(exr, eyr, vir, vjr, nv, bj)
@@ -462,10 +511,12 @@ def step(
             for axis in range(2):
                 if axis == 0:
                     c, lo, hi, lo_o, hi_o = cum_x, sup[r, 0], sup[r, 1], sup[r, 2], sup[r, 3]
-                    o_cut, o_oth, p_cut, p_oth, size_cut, size_oth = ox[r], oy[r], px[j0], py[j0], height, width
+                    o_cut, o_oth, p_cut, p_oth = ox[r], oy[r], px[er], py[er]
+                    size_cut, size_oth = height, width
                 else:
                     c, lo, hi, lo_o, hi_o = cum_y, sup[r, 2], sup[r, 3], sup[r, 0], sup[r, 1]
-                    o_cut, o_oth, p_cut, p_oth, size_cut, size_oth = oy[r], ox[r], py[j0], px[j0], width, height
+                    o_cut, o_oth, p_cut, p_oth = oy[r], ox[r], py[er], px[er]
+                    size_cut, size_oth = width, height
                 ct = _cut(c, _count_below(c, 0.5 * z), 0.5 * z, lo, max(hi - 1, lo))
                 e = abs(c[ct] / z - 0.5) if hi > lo else np.inf
                 a = o_cut + ct
@@ -496,19 +547,20 @@ def step(
             if np.isfinite(best):
                 t_x, t_y = out_x, out_y
                 split_axis, split_cut = out_axis, out_cut
-                split[j0] += 1
-        tx[j0] = t_x
-        ty[j0] = t_y
-        land_x = _clip(px[j0] + _clip(t_x - px[j0], -k, k), 0.0, height)
-        land_y = _clip(py[j0] + _clip(t_y - py[j0], -k, k), 0.0, width)
+                splits[er] += 1
+        ax[er] = t_x - px[er]
+        ay[er] = t_y - py[er]
+        land_x = _clip(px[er] + _clip(t_x - px[er], -k, k), 0.0, height)
+        land_y = _clip(py[er] + _clip(t_y - py[er], -k, k), 0.0, width)
         li_f = np.rint(land_x) - ox[r]
         lj_f = np.rint(land_y) - oy[r]
         inw = li_f >= 0 and li_f < s and lj_f >= 0 and lj_f < s
         li = int(_clip(li_f, 0.0, s - 1.0))
         lj = int(_clip(lj_f, 0.0, s - 1.0))
+        new_visit = search and inw and not _listed(vir, vjr, nv, li, lj)
         if residual:
             excluded = False
-            if search and inw and not _listed(vir, vjr, nv, li, lj):
+            if new_visit:
                 # the landing cell is excluded next step if the episode goes on
                 w = exr[li] * eyr[lj]
                 mx[li] -= w
@@ -545,8 +597,8 @@ def step(
                 amp[r, 0], amp[r, 1] = 1.0, 0.0
             else:
                 amp[r, 0], amp[r, 1] = diag, diag
-        if search and inw and not _listed(vir, vjr, nv, li, lj):
+        if new_visit:
             vir[nv] = li
             vjr[nv] = lj
             vn[r] = nv + 1
-            visited[j0] += 1
+            visits[er] += 1
