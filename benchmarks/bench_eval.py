@@ -22,19 +22,24 @@ from effcomm.evaluation import EvalResult, failure_probability
 from effcomm.policies import make_policy
 
 
-def calibration_s() -> float:
-    """Seconds for a fixed numpy workload on one core (3000 × exp of 65 536 floats, best of 3): the
-    speed of the machine at the moment, to compare runs taken at different times (a shared virtual
-    machine's speed drifts; about 1.3 s on this 2-core machine at its fastest)."""
+def calibration_s() -> dict[str, float]:
+    """The speed of the machine at the moment, to compare runs taken at different times (a shared
+    virtual machine's speed drifts by up to 2×): ``compute`` is 3000 × exp of 65 536 floats on one core,
+    ``fresh_memory`` is writing 256 MiB of newly allocated memory (page faults), each the best of 3."""
     a = np.linspace(-1.0, 0.0, 65536)
-    best = float("inf")
+    best_c = best_m = float("inf")
     for _ in range(3):
         t0 = time.perf_counter()
         for _ in range(3000):
             np.exp(a, out=a)
             a *= -0.5
-        best = min(best, time.perf_counter() - t0)
-    return best
+        best_c = min(best_c, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        b = np.empty(32 * 1024 * 1024)
+        b.fill(1.0)
+        best_m = min(best_m, time.perf_counter() - t0)
+        del b
+    return {"compute": round(best_c, 3), "fresh_memory": round(best_m, 3)}
 
 
 def main() -> None:
@@ -106,7 +111,7 @@ def main() -> None:
     summary = {
         "best_wall_s": {k: round(v, 3) for k, v in best.items()},
         f"ratio_to_{first}": {k: round(v / best[first], 2) for k, v in best.items()},
-        "calibration_s": round(calibration_s(), 3),
+        "calibration_s": calibration_s(),
     }
     print(json.dumps(summary))
 

@@ -10,6 +10,9 @@ indicator of the cells not yet excluded (a short list of visited cells)::
 
     π(i, j) ∝ exp(Lx[i] + Ly[j]) · 1{(i, j) not visited}
 
+(stored as per-axis weights ``Px = exp(Lx − max Lx)``, ``Py`` likewise, largest weight 1; weights
+below 10⁻¹⁵⁰ are set to 0).
+
 Every later observation keeps this form exactly: per-axis likelihoods add to ``Lx``, ``Ly`` (the noise is
 circular and every symbol is a sum of an x part and a y part), ξ = 1 cuts both axes to the box, ξ = 0
 cuts one axis when the other axis lies wholly inside the box (otherwise, about once in 36 000 phase-2
@@ -320,9 +323,9 @@ class HeuristicSearch(HeuristicTwoPhase):
             # log-weights minus their maximum, clamped at -700 (exp stays on numpy's fast path; the
             # clamped entries are below _W_FLOOR either way), exponentiated in place by numpy
             kern.entry_log_weights(new["Px"], new["Py"], ox, oy, mux, muy, lam, sup)
-            for w in (new["Px"], new["Py"]):
-                np.exp(w, out=w)
-                w[w < _W_FLOOR] = 0.0
+            np.exp(new["Px"], out=new["Px"])
+            np.exp(new["Py"], out=new["Py"])
+            kern.floor_weights(new["Px"], new["Py"], _W_FLOOR)
         else:
             idx = self._idx[None, :]
             lx = -0.5 * lam[:, None] * (ox[:, None] + idx - mux[:, None]) ** 2

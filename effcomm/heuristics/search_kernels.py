@@ -134,9 +134,7 @@ def _cut(c: np.ndarray, q: int, target: float, lo: float, hi: float) -> int:
     """search.HeuristicSearch._nearest_cut for one row, given ``q = (c < target).sum()``."""
     qi = int(_clip(float(q), lo, hi))
     qm = int(_clip(float(qi - 1), lo, hi))
-    if abs(c[qm] - target) < abs(c[qi] - target):
-        return qm
-    return qi
+    return qm if abs(c[qm] - target) < abs(c[qi] - target) else qi
 
 
 @_inline
@@ -319,6 +317,16 @@ def entry_log_weights(
                 mx = max(mx, v)
             for i in range(s):
                 w[i] = max(w[i] - mx, -700.0)
+
+
+@_kernel
+def floor_weights(wx: np.ndarray, wy: np.ndarray, floor: float) -> None:
+    """``w[w < floor] = 0`` for both axes, in place."""
+    for w in (wx, wy):
+        for r in range(w.shape[0]):
+            for i in range(w.shape[1]):
+                v = w[r, i]
+                w[r, i] = v if v >= floor else 0.0
 
 
 @_kernel
@@ -518,33 +526,33 @@ def step(
                     o_cut, o_oth, p_cut, p_oth = oy[r], ox[r], py[er], px[er]
                     size_cut, size_oth = width, height
                 ct = _cut(c, _count_below(c, 0.5 * z), 0.5 * z, lo, max(hi - 1, lo))
-                e = abs(c[ct] / z - 0.5) if hi > lo else np.inf
+                # (written with selects and non-short-circuit tests: these branches are unpredictable)
+                e = abs(c[ct] / z - 0.5)
+                e = e if hi > lo else np.inf
                 a = o_cut + ct
                 cand0 = a - h
                 cand1 = a + 1 + h
                 d0 = abs(cand0 - p_cut)
                 d1 = abs(cand1 - p_cut)
-                if not (cand0 >= 0 and cand0 <= size_cut and d0 <= k):
-                    d0 = np.inf
-                if not (cand1 >= 0 and cand1 <= size_cut and d1 <= k):
-                    d1 = np.inf
-                if d1 < d0:
-                    pos_cut, dmin = cand1, d1
-                else:
-                    pos_cut, dmin = cand0, d0
+                d0 = d0 if (cand0 >= 0) & (cand0 <= size_cut) & (d0 <= k) else np.inf
+                d1 = d1 if (cand1 >= 0) & (cand1 <= size_cut) & (d1 <= k) else np.inf
+                pick1 = d1 < d0
+                pos_cut = cand1 if pick1 else cand0
+                dmin = d1 if pick1 else d0
                 lo_c = max(o_oth + hi_o - h, 0.0)
                 hi_c = min(o_oth + lo_o + h, size_oth)
                 pos_oth = _clip(np.rint(p_oth), lo_c, hi_c)
-                ok = np.isfinite(dmin) and abs(pos_oth - p_oth) <= k and lo_c <= hi_c
-                if not ok:
-                    e = np.inf
-                if e < best:
-                    best = e
-                    out_x = pos_cut if axis == 0 else pos_oth
-                    out_y = pos_oth if axis == 0 else pos_cut
-                    out_axis = axis
-                    out_cut = float(ct)
-            if np.isfinite(best):
+                ok = (dmin < np.inf) & (abs(pos_oth - p_oth) <= k) & (lo_c <= hi_c)
+                e = e if ok else np.inf
+                better = e < best
+                best = e if better else best
+                first_x = pos_cut if axis == 0 else pos_oth
+                first_y = pos_oth if axis == 0 else pos_cut
+                out_x = first_x if better else out_x
+                out_y = first_y if better else out_y
+                out_axis = axis if better else out_axis
+                out_cut = float(ct) if better else out_cut
+            if best < np.inf:
                 t_x, t_y = out_x, out_y
                 split_axis, split_cut = out_axis, out_cut
                 splits[er] += 1
