@@ -389,11 +389,7 @@ class HeuristicSearch(HeuristicTwoPhase):
             from effcomm.heuristics import search_kernels as kern
 
             if self.config.context:
-                zero = np.zeros(rows.size)
-                kern.update(
-                    self.Px, self.Py, self.sup, self.ox, self.oy, px, py, xi, self.h, True,
-                    False, self.amp, self.cut, self.c3, self.sax, zero, zero, zero, zero,
-                )
+                kern.xi_update(self.Px, self.Py, self.sup, self.ox, self.oy, px, py, xi, self.h)
         elif self.config.context:
             self._xi_update(px, py, xi)
         if self.residual:

@@ -330,7 +330,7 @@ def floor_weights(wx: np.ndarray, wy: np.ndarray, floor: float) -> None:
 
 
 @_kernel
-def update(
+def xi_update(
     wx: np.ndarray,
     wy: np.ndarray,
     sup: np.ndarray,
@@ -340,34 +340,16 @@ def update(
     py: np.ndarray,
     xi: np.ndarray,
     h: float,
-    context: bool,
-    residual: bool,
-    amp: np.ndarray,
-    cut: np.ndarray,
-    c3: np.ndarray,
-    sax: np.ndarray,
-    cx: np.ndarray,
-    cy: np.ndarray,
-    fx: np.ndarray,
-    fy: np.ndarray,
 ) -> None:
-    """search.HeuristicSearch._update for every store row, in place: fold ξ observed at ``p`` into the
-    supports (:func:`_xi_row`); with ``residual``, the symbol's likelihood (``c = 4·A·m̂/σ_z²`` per
-    axis and ``f = exp(-|c|)``, computed by numpy) and the renormalisation to a largest weight of 1."""
-    m, s = wx.shape
-    for r in range(m):
-        wxr, wyr = wx[r], wy[r]
-        if context:
-            bx0 = np.ceil(px[r] - h) - ox[r]
-            bx1 = np.floor(px[r] + h) - ox[r]
-            by0 = np.ceil(py[r] - h) - oy[r]
-            by1 = np.floor(py[r] + h) - oy[r]
-            _xi_row(wxr, wyr, sup[r], bx0, bx1, by0, by1, xi[r])
-        if residual:
-            _residual_row(wxr, cx[r], fx[r], cut[r, 0], c3[r], sax[r] == 0)
-            _residual_row(wyr, cy[r], fy[r], cut[r, 1], c3[r], sax[r] == 1)
-            _finish_row(wxr, _row_max(wxr))
-            _finish_row(wyr, _row_max(wyr))
+    """search.HeuristicSearch._xi_update for every store row, in place: fold ξ observed at ``p`` into
+    the supports and zero the weights outside them (:func:`_xi_row`). Used with ``residual=false``; with
+    the residual symbols :func:`step` does it in its pass."""
+    for r in range(wx.shape[0]):
+        bx0 = np.ceil(px[r] - h) - ox[r]
+        bx1 = np.floor(px[r] + h) - ox[r]
+        by0 = np.ceil(py[r] - h) - oy[r]
+        by1 = np.floor(py[r] + h) - oy[r]
+        _xi_row(wx[r], wy[r], sup[r], bx0, bx1, by0, by1, xi[r])
 
 
 @_inline
@@ -440,7 +422,7 @@ def step(
     visits: np.ndarray,
 ) -> None:
     """One phase-2 step of store rows ``r0 … r1-1``: with ``do_update``, search.HeuristicSearch._update
-    (ξ, the residual symbol, the renormalisation; see :func:`update`), then _choose (the target of the
+    (ξ, the residual symbol, the renormalisation), then _choose (the target of the
     move, the landing cell, the next symbol map). ``cx``, ``cy``, ``fx``, ``fy`` are indexed ``r - r0``;
     the observation (``px``, ``py``, ``xi``), ``skip`` and the outputs by the episode row ``wrow[r]``.
 
