@@ -26,15 +26,18 @@ def _outcomes(spec, cfg, n, seed):
     return r, out
 
 
+def _assert_same_episodes(a, b):
+    """Two EpisodeOutcomes agree episode for episode."""
+    for field in ("steps", "arrived", "power_sum", "power_max"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+
+
 @pytest.mark.parametrize("snr", [-5.0, 0.0])
 def test_all_off_is_hc_2phase_exactly(snr):
     cfg = GuideScoutConfig(snr_db=snr)
     _, a = _outcomes(ALL_OFF, cfg, 4096, 11)
     _, b = _outcomes("hc-2phase", cfg, 4096, 11)
-    np.testing.assert_array_equal(a.steps, b.steps)
-    np.testing.assert_array_equal(a.arrived, b.arrived)
-    np.testing.assert_array_equal(a.power_sum, b.power_sum)
-    np.testing.assert_array_equal(a.power_max, b.power_max)
+    _assert_same_episodes(a, b)
 
 
 def test_each_option_switches_and_power_is_bounded():
@@ -64,10 +67,7 @@ def test_compiled_backend_plays_the_numpy_reference_exactly(snr, options):
     cfg = GuideScoutConfig(snr_db=snr)
     a = run_episodes(HeuristicSearch(backend="numpy", **options), cfg, 21, 0, 2048)
     b = run_episodes(HeuristicSearch(backend="numba", **options), cfg, 21, 0, 2048)
-    np.testing.assert_array_equal(a.steps, b.steps)
-    np.testing.assert_array_equal(a.arrived, b.arrived)
-    np.testing.assert_array_equal(a.power_sum, b.power_sum)
-    np.testing.assert_array_equal(a.power_max, b.power_max)
+    _assert_same_episodes(a, b)
 
 
 def test_workers_and_warm_up_change_no_result():

@@ -46,6 +46,7 @@ computed) and, in phase 1 and with ``residual=false``, HC's gain ``d`` is shared
 
 from __future__ import annotations
 
+import copy
 from typing import Literal
 
 import numpy as np
@@ -142,11 +143,7 @@ class HeuristicSearch(HeuristicTwoPhase):
             return
         from effcomm.evaluation import run_episodes
 
-        twin = HeuristicSearch(
-            self.search, self.residual, self.xi_split, self.split_below,
-            self.options.gain, self.options.power, self.backend,
-        )
-        run_episodes(twin, config, 0, 0, 256)
+        run_episodes(copy.copy(self), config, 0, 0, 256)  # a copy: reset() rebinds all of its state
 
     @property
     def active(self) -> bool:

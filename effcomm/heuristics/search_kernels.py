@@ -173,26 +173,24 @@ def _xi_row(
 
 
 @_inline
-def _residual_row(w: np.ndarray, c: float, f: float, cut: float, c3: np.ndarray, split: bool) -> None:
-    """Multiply the side of the symbol map that the symbol speaks against by ``f = exp(-|c|)``."""
-    lose_plus = c < 0.0
-    a0, a1, a2 = c3[0], c3[1], c3[2]
-    for i in range(w.shape[0]):
-        fi = float(i)
-        if split:
-            plus = (fi > a0) ^ (fi > a1) ^ (fi > a2)
-        else:
-            plus = fi > cut
-        w[i] *= f if plus == lose_plus else 1.0
+def _plus(i: float, cut: float, c3: np.ndarray, split: bool) -> bool:
+    """Whether window cell ``i`` is on the ``+A`` side of an axis's symbol map: above ``cut``, or, on an
+    axis being ξ-split, above an odd number of the three cuts ``c3``."""
+    if split:
+        return (i > c3[0]) ^ (i > c3[1]) ^ (i > c3[2])
+    return i > cut
 
 
 @_inline
-def _plus(i: int, cut: float, c3: np.ndarray, split: bool) -> bool:
-    """Whether window cell ``i`` is on the ``+A`` side of an axis's symbol map."""
-    fi = float(i)
-    if split:
-        return (fi > c3[0]) ^ (fi > c3[1]) ^ (fi > c3[2])
-    return fi > cut
+def _residual_row(
+    w: np.ndarray, c: float, f: float, cut: float, c3: np.ndarray, split: bool, floor: float
+) -> None:
+    """Multiply the side of the symbol map that the symbol speaks against by ``f = exp(-|c|)``; weights
+    that end below ``floor`` become 0 (``floor = 0``: none)."""
+    lose_plus = c < 0.0
+    for i in range(w.shape[0]):
+        v = w[i] * (f if _plus(float(i), cut, c3, split) == lose_plus else 1.0)
+        w[i] = v if v >= floor else 0.0
 
 
 @_inline
@@ -207,19 +205,10 @@ def _update_axis(
     and only the multiplied side can fall below the floor: one pass instead of three."""
     intact = w[mode] == 1.0
     if residual and f != 1.0:
-        lose_plus = c < 0.0
-        if intact and _plus(mode, cut, c3, split) != lose_plus:
-            a0, a1, a2 = c3[0], c3[1], c3[2]
-            for i in range(w.shape[0]):
-                fi = float(i)
-                if split:
-                    plus = (fi > a0) ^ (fi > a1) ^ (fi > a2)
-                else:
-                    plus = fi > cut
-                v = w[i] * (f if plus == lose_plus else 1.0)
-                w[i] = v if v >= W_FLOOR else 0.0
+        if intact and _plus(float(mode), cut, c3, split) != (c < 0.0):
+            _residual_row(w, c, f, cut, c3, split, W_FLOOR)
             return _row_sum(w), mode
-        _residual_row(w, c, f, cut, c3, split)
+        _residual_row(w, c, f, cut, c3, split, 0.0)  # floored after the rescaling, as numpy does
     elif intact:
         return _row_sum(w), mode
     return _finish_row(w, _row_max(w))
@@ -274,17 +263,8 @@ def symbol_signs(
     """The guide's per-axis signs (±1) of the treasure's window cell ``(i, j)`` under each store row's
     symbol map (search.HeuristicSearch.guide)."""
     for r in range(i.shape[0]):
-        for axis in range(2):
-            c = i[r] if axis == 0 else j[r]
-            if sax[r] == axis:
-                plus = (c > c3[r, 0]) ^ (c > c3[r, 1]) ^ (c > c3[r, 2])
-            else:
-                plus = c > cut[r, axis]
-            v = 1.0 if plus else -1.0
-            if axis == 0:
-                sx[r] = v
-            else:
-                sy[r] = v
+        sx[r] = 1.0 if _plus(i[r], cut[r, 0], c3[r], sax[r] == 0) else -1.0
+        sy[r] = 1.0 if _plus(j[r], cut[r, 1], c3[r], sax[r] == 1) else -1.0
 
 
 @_kernel
