@@ -70,6 +70,16 @@ def test_compiled_backend_plays_the_numpy_reference_exactly(snr, options):
     _assert_same_episodes(a, b)
 
 
+@pytest.mark.parametrize("k", [6.0, 80.0])
+def test_compiled_backend_matches_the_reference_for_other_windows(k):
+    """Narrow and wide windows (S = 7 and S = 81 cells per axis: rows shorter than the pairwise-sum
+    block, and more cells than a 64-bit mask holds) play the same episodes on both backends."""
+    cfg = GuideScoutConfig(snr_db=-2.5, k=k)
+    a = run_episodes(HeuristicSearch(backend="numpy"), cfg, 5, 0, 1024)
+    b = run_episodes(HeuristicSearch(backend="numba"), cfg, 5, 0, 1024)
+    _assert_same_episodes(a, b)
+
+
 def test_workers_and_warm_up_change_no_result():
     cfg = GuideScoutConfig(snr_db=-2.5)
     a = failure_probability("hc-search", cfg, 8192, seed=4, workers=1, chunk_size=4096)

@@ -70,7 +70,7 @@ _W_FLOOR = 1e-150
 _V_BUCKETS = (0, 2, 5, 11, 23, 47, 95)
 #: An axis whose largest marginal probability exceeds 1 − _DECIDED gets no power.
 _DECIDED = 1e-12
-#: Fields of the phase-2 store (one row per episode in the grid-posterior phase, in episode order).
+#: Fields of the phase-2 store (one row per episode in the grid-posterior phase, episode index wrow).
 _FIELDS = ("wrow", "Px", "Py", "ox", "oy", "sup", "vi", "vj", "vn", "cut", "c3", "sax", "amp", "mode")
 
 
@@ -161,7 +161,7 @@ class HeuristicSearch(HeuristicTwoPhase):
         self.splits = np.zeros(n, dtype=np.int64)  # ξ-split steps taken (diagnostics)
         self.vis_total = np.zeros(n, dtype=np.int64)  # cells excluded by termination (diagnostics)
         s = self.S
-        # The phase-2 store, one row per episode with win set (episode index wrow, in order of entry):
+        # The phase-2 store, one row per episode with win set (episode index wrow, rows in no order):
         self.wrow = np.zeros(0, dtype=np.int64)
         self.Px = np.zeros((0, s))  # per-axis weights over window cells ox + i, oy + j (largest: 1)
         self.Py = np.zeros((0, s))
@@ -181,6 +181,9 @@ class HeuristicSearch(HeuristicTwoPhase):
         self.amp = np.zeros((0, 2))
         self.mode = np.zeros((0, 2), dtype=np.int64)  # first index of the largest weight (numba backend)
         self._buf: dict[str, np.ndarray] = {}  # the buffers behind the store's fields
+        self._capacity = n
+        # scratch of the compiled step: per-axis marginals, their cumulative sums, a flag per window cell
+        self._scratch = (np.empty((2, s)), np.empty((2, s)), np.zeros(s, dtype=bool))
         self._finished: np.ndarray | None = None  # rows whose episodes ended (mark_finished)
 
     def mark_finished(self, finished: np.ndarray) -> None:
@@ -197,17 +200,23 @@ class HeuristicSearch(HeuristicTwoPhase):
         self.splits = self.splits[idx]
         self.vis_total = self.vis_total[idx]
         if not wk.all():
-            sel = np.flatnonzero(wk)
-            for name in _FIELDS:
-                # compact in place in the store's buffer (see _store_extend)
-                cur = getattr(self, name)
-                if self.backend == "numba":
-                    from effcomm.heuristics import search_kernels as kern
+            # Compact the store in place in its buffers (see _store_extend): the rows kept from the tail
+            # fill the holes left in the front (store rows are in no particular order).
+            n_keep = int(wk.sum())
+            holes = np.flatnonzero(~wk[:n_keep])
+            movers = np.flatnonzero(wk[n_keep:]) + n_keep
+            if self.backend == "numba":
+                from effcomm.heuristics import search_kernels as kern
 
-                    kern.compact_rows(cur.view(np.uint8).reshape(cur.shape[0], -1), sel)  # rows as bytes
-                else:
-                    cur[: sel.size] = cur[sel]
-                setattr(self, name, self._buf[name][: sel.size])
+                rows_as_bytes = tuple(
+                    getattr(self, name).view(np.uint8).reshape(self.wrow.shape[0], -1) for name in _FIELDS
+                )
+                kern.move_rows(rows_as_bytes, movers, holes)
+            for name in _FIELDS:
+                if self.backend != "numba":
+                    cur = getattr(self, name)
+                    cur[holes] = cur[movers]
+                setattr(self, name, self._buf[name][:n_keep])
         self.wrow[...] = (np.cumsum(mask) - 1)[self.wrow]
 
     def guide(self, obs: GuideObservation) -> np.ndarray:
@@ -216,21 +225,21 @@ class HeuristicSearch(HeuristicTwoPhase):
         if not (self.residual and self.win.any()):
             return m
         rows = self.wrow
-        i = obs.gx[rows] - self.ox
-        j = obs.gy[rows] - self.oy
         if self.backend == "numba":
             from effcomm.heuristics import search_kernels as kern
 
-            sx, sy = np.empty(rows.size), np.empty(rows.size)
-            kern.symbol_signs(i, j, self.cut, self.c3, self.sax, sx, sy)
-        else:
-            plus_x = i > self.cut[:, 0]
-            plus_y = j > self.cut[:, 1]
-            for axis, plus, c in ((0, plus_x, i), (1, plus_y, j)):
-                sp = np.flatnonzero(self.sax == axis)
-                if sp.size:
-                    plus[sp] = (c[sp, None] > self.c3[sp]).sum(axis=1) % 2 == 1
-            sx, sy = np.where(plus_x, 1.0, -1.0), np.where(plus_y, 1.0, -1.0)
+            kern.guide_symbols(obs.gx, obs.gy, rows, self.ox, self.oy, self.cut, self.c3, self.sax, self.amp,
+                               m)
+            return m
+        i = obs.gx[rows] - self.ox
+        j = obs.gy[rows] - self.oy
+        plus_x = i > self.cut[:, 0]
+        plus_y = j > self.cut[:, 1]
+        for axis, plus, c in ((0, plus_x, i), (1, plus_y, j)):
+            sp = np.flatnonzero(self.sax == axis)
+            if sp.size:
+                plus[sp] = (c[sp, None] > self.c3[sp]).sum(axis=1) % 2 == 1
+        sx, sy = np.where(plus_x, 1.0, -1.0), np.where(plus_y, 1.0, -1.0)
         m[rows] = self.amp[:, 0] * sx + 1j * (self.amp[:, 1] * sy)
         return m
 
@@ -301,37 +310,43 @@ class HeuristicSearch(HeuristicTwoPhase):
 
     def _enter(self, rows: np.ndarray, obs: ScoutObservation) -> None:
         """Phase 2 starts: HC's Gaussian restricted to the context box just observed (ξ = 1)."""
+        self.win[rows] = True
+        if self.search:
+            self.vis_total[rows] += 1  # g is not at rint(p⁽ᵗ⁻¹⁾), window cell (R, R) of every new row
+        n_old = self.wrow.shape[0]
+        new = self._store_extend(rows.size)  # views of the new store rows
+        hh, ww, h = float(self.config.height), float(self.config.width), self.h
+        if self.backend == "numba":
+            from effcomm.heuristics import search_kernels as kern
+
+            # everything but exp (numpy's, as in the reference); the step that follows floors the weights
+            kern.enter_rows(
+                rows, obs.px, obs.py, self.lam, self.wx, self.wy, n_old, self.wrow, self.Px, self.Py,
+                self.ox, self.oy, self.sup, self.vi, self.vj, self.vn, self.cut, self.c3, self.sax, self.amp,
+                self.mode, (float(self.R), h, hh, ww, self.search),
+            )
+            np.exp(new["Px"], out=new["Px"])
+            np.exp(new["Py"], out=new["Py"])
+            return
         px, py = obs.px[rows], obs.py[rows]
         lam = self.lam[rows]
         mux, muy = self.wx[rows] / lam, self.wy[rows] / lam
         ox = np.rint(px) - self.R
         oy = np.rint(py) - self.R
-        hh, ww, h = self.config.height, self.config.width, self.h
         sup = np.stack([
             np.maximum(np.ceil(px - h), 0.0) - ox, np.minimum(np.floor(px + h), hh) - ox,
             np.maximum(np.ceil(py - h), 0.0) - oy, np.minimum(np.floor(py + h), ww) - oy,
         ], axis=1)
-        new = self._store_extend(rows.size)  # views of the new store rows
         new["wrow"][:] = rows
         new["ox"][:], new["oy"][:], new["sup"][:] = ox, oy, sup
-        if self.backend == "numba":
-            from effcomm.heuristics import search_kernels as kern
-
-            # log-weights minus their maximum, clamped at -700 (exp stays on numpy's fast path; the
-            # clamped entries are below _W_FLOOR either way), exponentiated in place by numpy
-            kern.entry_log_weights(new["Px"], new["Py"], ox, oy, mux, muy, lam, sup)
-            np.exp(new["Px"], out=new["Px"])
-            np.exp(new["Py"], out=new["Py"])
-            kern.floor_weights(new["Px"], new["Py"], _W_FLOOR)
-        else:
-            idx = self._idx[None, :]
-            lx = -0.5 * lam[:, None] * (ox[:, None] + idx - mux[:, None]) ** 2
-            ly = -0.5 * lam[:, None] * (oy[:, None] + idx - muy[:, None]) ** 2
-            lx[(idx < sup[:, 0:1]) | (idx > sup[:, 1:2])] = _NEG
-            ly[(idx < sup[:, 2:3]) | (idx > sup[:, 3:4])] = _NEG
-            for w, lg in ((new["Px"], lx), (new["Py"], ly)):  # weights, largest 1 (0 outside the support)
-                np.exp(lg - lg.max(axis=1, keepdims=True), out=w)
-                w[w < _W_FLOOR] = 0.0
+        idx = self._idx[None, :]
+        lx = -0.5 * lam[:, None] * (ox[:, None] + idx - mux[:, None]) ** 2
+        ly = -0.5 * lam[:, None] * (oy[:, None] + idx - muy[:, None]) ** 2
+        lx[(idx < sup[:, 0:1]) | (idx > sup[:, 1:2])] = _NEG
+        ly[(idx < sup[:, 2:3]) | (idx > sup[:, 3:4])] = _NEG
+        for w, lg in ((new["Px"], lx), (new["Py"], ly)):  # weights, largest 1 (0 outside the support)
+            np.exp(lg - lg.max(axis=1, keepdims=True), out=w)
+            w[w < _W_FLOOR] = 0.0
         new["vi"][:] = 0
         new["vj"][:] = 0
         new["vn"][:] = 0
@@ -340,18 +355,15 @@ class HeuristicSearch(HeuristicTwoPhase):
         new["sax"][:] = -1
         new["amp"][:] = 0.0
         new["mode"][:] = 0
-        self.win[rows] = True
         if self.search:
-            # The episode goes on: g is not at rint(p⁽ᵗ⁻¹⁾), window cell (R, R) of every new row.
             new["vi"][:, 0] = self.R
             new["vj"][:, 0] = self.R
             new["vn"][:] = 1
-            self.vis_total[rows] += 1
 
     def _store_extend(self, n: int) -> dict[str, np.ndarray]:
         """Add ``n`` rows (uninitialised) to the phase-2 store and return views of them. Each field is a
-        prefix view of a buffer with spare rows (doubled when full), so entering episodes do not copy
-        the whole store every step."""
+        prefix view of a buffer with a row for every episode of the batch (a store never holds more), so
+        entering episodes do not copy the store."""
         n_old = self.wrow.shape[0]
         n_new = n_old + n
         views = {}
@@ -359,7 +371,7 @@ class HeuristicSearch(HeuristicTwoPhase):
             cur = getattr(self, name)
             buf = self._buf.get(name)
             if buf is None or buf.shape[0] < n_new or buf.shape[1:] != cur.shape[1:]:
-                grown = np.empty((max(2 * n_new, 1024),) + cur.shape[1:], dtype=cur.dtype)
+                grown = np.empty((max(n_new, self._capacity),) + cur.shape[1:], dtype=cur.dtype)
                 grown[:n_old] = cur
                 self._buf[name] = buf = grown
             setattr(self, name, buf[:n_new])
@@ -608,7 +620,7 @@ class HeuristicSearch(HeuristicTwoPhase):
         kern.step(
             self.Px, self.Py, self.ox, self.oy, self.sup, self.vi, self.vj, self.vn, self.cut, self.c3,
             self.sax, self.amp, self.mode, self.wrow, r0, r1, obs.px, obs.py, obs.xi, skip, cx, cy, fx, fy,
-            flags, params, ax, ay, self.splits, self.vis_total,
+            flags, params, ax, ay, self.splits, self.vis_total, *self._scratch,
         )
 
     @staticmethod

@@ -2,7 +2,7 @@
 
 :class:`~effcomm.heuristics.search.HeuristicSearch` keeps, per episode in phase 2, per-axis weights
 ``Px``, ``Py`` over the ``S = 2R+1`` window cells (largest weight 1), a support interval per axis, a
-visited list (and bit set) and the symbol map of the next step. Its numpy implementation
+visited list and the symbol map of the next step. Its numpy implementation
 (``backend="numpy"``) is the readable reference: every step runs a few dozen whole-array passes over the
 ``(episodes, S)`` store. These kernels do the same work one episode (one row) at a time, which keeps a
 row in cache and skips the work that only a few rows need.
@@ -24,79 +24,86 @@ cells are *exactly* equally probable (probability zero for continuous noise; nev
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 
-# numpy's float semantics (no ZeroDivisionError checks); helpers are inlined into the kernels
-_kernel = njit(cache=True, error_model="numpy")
-_inline = njit(inline="always", cache=True, error_model="numpy")
+# numpy's float semantics (no ZeroDivisionError checks); helpers are inlined into the kernels. All are
+# compiled without numba's runtime (its option ``_nrt=False``, numba's own switch, used in its tests):
+# the kernels allocate nothing (scratch comes from the caller), and with the runtime every array an
+# inlined helper receives costs two atomic reference-count updates per call, about a seventh of the
+# phase-2 time (seen with perf; benchmarks/bench_eval.py measures the whole).
+_NO_RUNTIME: dict[str, Any] = {"_nrt": False}
+_kernel = njit(cache=True, error_model="numpy", **_NO_RUNTIME)
+_inline = njit(inline="always", cache=True, error_model="numpy", **_NO_RUNTIME)
 
 _NEG = -np.inf
 
 
 @_inline
-def _row_sum(a: np.ndarray) -> float:
-    """Sum of a contiguous row in numpy's pairwise order (rows of at most 128 entries)."""
-    n = a.shape[0]
+def _row_sum(a: np.ndarray, r: int) -> float:
+    """Sum of row ``r`` of a C-contiguous 2-D array in numpy's pairwise order (rows of at most 128)."""
+    n = a.shape[1]
     if n < 8:
         res = 0.0
         for i in range(n):
-            res += a[i]
+            res += a[r, i]
         return res
-    r0, r1, r2, r3 = a[0], a[1], a[2], a[3]
-    r4, r5, r6, r7 = a[4], a[5], a[6], a[7]
+    r0, r1, r2, r3 = a[r, 0], a[r, 1], a[r, 2], a[r, 3]
+    r4, r5, r6, r7 = a[r, 4], a[r, 5], a[r, 6], a[r, 7]
     i = 8
     lim = n - n % 8
     while i < lim:
-        r0 += a[i]
-        r1 += a[i + 1]
-        r2 += a[i + 2]
-        r3 += a[i + 3]
-        r4 += a[i + 4]
-        r5 += a[i + 5]
-        r6 += a[i + 6]
-        r7 += a[i + 7]
+        r0 += a[r, i]
+        r1 += a[r, i + 1]
+        r2 += a[r, i + 2]
+        r3 += a[r, i + 3]
+        r4 += a[r, i + 4]
+        r5 += a[r, i + 5]
+        r6 += a[r, i + 6]
+        r7 += a[r, i + 7]
         i += 8
     res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
     while i < n:
-        res += a[i]
+        res += a[r, i]
         i += 1
     return res
 
 
 @_inline
-def _row_max(a: np.ndarray) -> float:
-    """``a.max()`` (exact in any order; four accumulators so the loop pipelines)."""
-    n = a.shape[0]
+def _row_max(a: np.ndarray, r: int) -> float:
+    """``a[r].max()`` (exact in any order; four accumulators so the loop pipelines)."""
+    n = a.shape[1]
     m0 = m1 = m2 = m3 = -np.inf
     i = 0
     while i + 4 <= n:
-        m0 = max(m0, a[i])
-        m1 = max(m1, a[i + 1])
-        m2 = max(m2, a[i + 2])
-        m3 = max(m3, a[i + 3])
+        m0 = max(m0, a[r, i])
+        m1 = max(m1, a[r, i + 1])
+        m2 = max(m2, a[r, i + 2])
+        m3 = max(m3, a[r, i + 3])
         i += 4
     while i < n:
-        m0 = max(m0, a[i])
+        m0 = max(m0, a[r, i])
         i += 1
     return max(max(m0, m1), max(m2, m3))
 
 
 @_inline
-def _argmax(a: np.ndarray) -> int:
-    """``np.argmax``: the first index of the largest entry."""
-    mx = _row_max(a)
-    for i in range(a.shape[0]):
-        if a[i] == mx:
+def _argmax(a: np.ndarray, r: int) -> int:
+    """``np.argmax(a[r])``: the first index of the largest entry."""
+    mx = _row_max(a, r)
+    for i in range(a.shape[1]):
+        if a[r, i] == mx:
             return i
     return 0
 
 
 @_inline
-def _listed(vir: np.ndarray, vjr: np.ndarray, n: int, i: int, j: int) -> bool:
-    """Whether window cell ``(i, j)`` is among the first ``n`` entries of a visited list."""
+def _listed(vi: np.ndarray, vj: np.ndarray, r: int, n: int, i: int, j: int) -> bool:
+    """Whether window cell ``(i, j)`` is among the first ``n`` entries of row ``r``'s visited list."""
     for q in range(n):
-        if vir[q] == i and vjr[q] == j:
+        if vi[r, q] == i and vj[r, q] == j:
             return True
     return False
 
@@ -108,41 +115,50 @@ def _clip(x: float, lo: float, hi: float) -> float:
 
 
 @_inline
-def _cumsum(m: np.ndarray, out: np.ndarray, start: int) -> None:
-    """``out = np.cumsum(m)``, recomputed from index ``start`` on (``out[:start]`` is up to date)."""
+def _cumsum(m: np.ndarray, out: np.ndarray, a: int, start: int) -> None:
+    """``out[a] = np.cumsum(m[a])``, recomputed from index ``start`` on (``out[a, :start]`` is up to date)."""
     if start == 0:
-        acc = m[0]
-        out[0] = acc
+        acc = m[a, 0]
+        out[a, 0] = acc
         start = 1
     else:
-        acc = out[start - 1]
-    for i in range(start, m.shape[0]):
-        acc = acc + m[i]
-        out[i] = acc
+        acc = out[a, start - 1]
+    for i in range(start, m.shape[1]):
+        acc = acc + m[a, i]
+        out[a, i] = acc
 
 
 @_inline
-def _count_below(c: np.ndarray, target: float) -> int:
+def _count_below(c: np.ndarray, a: int, target: float) -> int:
     q = 0
-    for i in range(c.shape[0]):
-        q += c[i] < target
+    for i in range(c.shape[1]):
+        q += c[a, i] < target
     return q
 
 
 @_inline
-def _cut(c: np.ndarray, q: int, target: float, lo: float, hi: float) -> int:
-    """search.HeuristicSearch._nearest_cut for one row, given ``q = (c < target).sum()``."""
+def _cut(c: np.ndarray, a: int, q: int, target: float, lo: float, hi: float) -> int:
+    """search.HeuristicSearch._nearest_cut for row ``a`` of ``c``, given ``q = (c[a] < target).sum()``."""
     qi = int(_clip(float(q), lo, hi))
     qm = int(_clip(float(qi - 1), lo, hi))
-    return qm if abs(c[qm] - target) < abs(c[qi] - target) else qi
+    return qm if abs(c[a, qm] - target) < abs(c[a, qi] - target) else qi
+
+
+@_inline
+def _zero_outside(w: np.ndarray, r: int, lo: float, hi: float) -> None:
+    for i in range(w.shape[1]):
+        fi = float(i)
+        if fi < lo or fi > hi:
+            w[r, i] = 0.0
 
 
 @_inline
 def _xi_row(
-    wx: np.ndarray, wy: np.ndarray, sup: np.ndarray, bx0: float, bx1: float, by0: float, by1: float, xi: bool
+    wx: np.ndarray, wy: np.ndarray, sup: np.ndarray, r: int, bx0: float, bx1: float, by0: float, by1: float,
+    xi: bool,
 ) -> None:
-    """search.HeuristicSearch._xi_update for one row: the new support, and zero weight outside it."""
-    s0, s1, s2, s3 = sup[0], sup[1], sup[2], sup[3]
+    """search.HeuristicSearch._xi_update for row ``r``: the new support, and zero weight outside it."""
+    s0, s1, s2, s3 = sup[r, 0], sup[r, 1], sup[r, 2], sup[r, 3]
     n0 = max(s0, bx0) if xi else s0
     n1 = min(s1, bx1) if xi else s1
     n2 = max(s2, by0) if xi else s2
@@ -160,58 +176,32 @@ def _xi_row(
         elif by1 >= s3:
             n3 = min(s3, by0 - 1)
     if n0 != s0 or n1 != s1:
-        for i in range(wx.shape[0]):
-            fi = float(i)
-            if fi < n0 or fi > n1:
-                wx[i] = 0.0
+        _zero_outside(wx, r, n0, n1)
     if n2 != s2 or n3 != s3:
-        for i in range(wy.shape[0]):
-            fi = float(i)
-            if fi < n2 or fi > n3:
-                wy[i] = 0.0
-    sup[0], sup[1], sup[2], sup[3] = n0, n1, n2, n3
+        _zero_outside(wy, r, n2, n3)
+    sup[r, 0], sup[r, 1], sup[r, 2], sup[r, 3] = n0, n1, n2, n3
 
 
 @_inline
-def _plus(i: float, cut: float, c3: np.ndarray, split: bool) -> bool:
+def _plus(i: float, cut: float, c0: float, c1: float, c2: float, split: bool) -> bool:
     """Whether window cell ``i`` is on the ``+A`` side of an axis's symbol map: above ``cut``, or, on an
-    axis being ξ-split, above an odd number of the three cuts ``c3``."""
+    axis being ξ-split, above an odd number of the three cuts ``c0, c1, c2``."""
     if split:
-        return (i > c3[0]) ^ (i > c3[1]) ^ (i > c3[2])
+        return (i > c0) ^ (i > c1) ^ (i > c2)
     return i > cut
 
 
 @_inline
 def _residual_row(
-    w: np.ndarray, c: float, f: float, cut: float, c3: np.ndarray, split: bool, floor: float
+    w: np.ndarray, r: int, c: float, f: float, cut: float, c0: float, c1: float, c2: float, split: bool,
+    floor: float,
 ) -> None:
-    """Multiply the side of the symbol map that the symbol speaks against by ``f = exp(-|c|)``; weights
-    that end below ``floor`` become 0 (``floor = 0``: none)."""
+    """Multiply the side of row ``r``'s symbol map that the symbol speaks against by ``f = exp(-|c|)``;
+    weights that end below ``floor`` become 0 (``floor = 0``: none)."""
     lose_plus = c < 0.0
-    for i in range(w.shape[0]):
-        v = w[i] * (f if _plus(float(i), cut, c3, split) == lose_plus else 1.0)
-        w[i] = v if v >= floor else 0.0
-
-
-@_inline
-def _update_axis(
-    w: np.ndarray, residual: bool, c: float, f: float, cut: float, c3: np.ndarray, split: bool, mode: int
-) -> tuple[float, int]:
-    """One axis of search.HeuristicSearch._update after ξ (the residual symbol, the rescaling to a
-    largest weight of 1, the floor); returns the row's sum and the first index of its largest weight.
-
-    ``mode`` is that index before the update (weight 1). When it keeps its weight (ξ did not cut it and
-    the symbol speaks for its side) the largest weight stays 1 there, so the rescaling is the identity
-    and only the multiplied side can fall below the floor: one pass instead of three."""
-    intact = w[mode] == 1.0
-    if residual and f != 1.0:
-        if intact and _plus(float(mode), cut, c3, split) != (c < 0.0):
-            _residual_row(w, c, f, cut, c3, split, W_FLOOR)
-            return _row_sum(w), mode
-        _residual_row(w, c, f, cut, c3, split, 0.0)  # floored after the rescaling, as numpy does
-    elif intact:
-        return _row_sum(w), mode
-    return _finish_row(w, _row_max(w))
+    for i in range(w.shape[1]):
+        v = w[r, i] * (f if _plus(float(i), cut, c0, c1, c2, split) == lose_plus else 1.0)
+        w[r, i] = v if v >= floor else 0.0
 
 
 #: Weights below this (relative to the largest, 1) are set to 0: such a cell holds less than 1e-150 of
@@ -221,92 +211,171 @@ W_FLOOR = 1e-150
 
 
 @_inline
-def _finish_row(w: np.ndarray, mx: float) -> tuple[float, int]:
-    """Rescale a row to a largest weight of exactly 1 (``w /= mx``, skipped when ``mx == 1``), set the
-    weights below W_FLOOR to 0, and return the row's sum (numpy's pairwise order, :func:`_row_sum`)
+def _finish_row(w: np.ndarray, r: int, mx: float) -> tuple[float, int]:
+    """Rescale row ``r`` to a largest weight of exactly 1 (``w /= mx``, skipped when ``mx == 1``), set
+    the weights below W_FLOOR to 0, and return the row's sum (numpy's pairwise order, :func:`_row_sum`)
     and the first index of the largest weight (``np.argmax``; -1 if no weight is 1 after all).
     Written as separate branch-free loops, which the compiler vectorises."""
-    n = w.shape[0]
+    n = w.shape[1]
     if mx != 1.0:
         for i in range(n):
-            w[i] = w[i] / mx
+            w[r, i] = w[r, i] / mx
     first = n
     for i in range(n):
-        v = w[i]
+        v = w[r, i]
         v = v if v >= W_FLOOR else 0.0
-        w[i] = v
+        w[r, i] = v
         c = i if v == 1.0 else n
         first = c if c < first else first
-    return _row_sum(w), (first if first < n else -1)
+    return _row_sum(w, r), (first if first < n else -1)
+
+
+@_inline
+def _update_axis(
+    w: np.ndarray, r: int, residual: bool, c: float, f: float, cut: float, c0: float, c1: float, c2: float,
+    split: bool, mode: int,
+) -> tuple[float, int]:
+    """One axis of search.HeuristicSearch._update after ξ (the residual symbol, the rescaling to a
+    largest weight of 1, the floor); returns the row's sum and the first index of its largest weight.
+
+    ``mode`` is that index before the update (weight 1). When it keeps its weight (ξ did not cut it and
+    the symbol speaks for its side) the largest weight stays 1 there, so the rescaling is the identity
+    and only the multiplied side can fall below the floor: one pass instead of three."""
+    intact = w[r, mode] == 1.0
+    if residual and f != 1.0:
+        if intact and _plus(float(mode), cut, c0, c1, c2, split) != (c < 0.0):
+            _residual_row(w, r, c, f, cut, c0, c1, c2, split, W_FLOOR)
+            return _row_sum(w, r), mode
+        _residual_row(w, r, c, f, cut, c0, c1, c2, split, 0.0)  # floored after the rescaling, as numpy
+    elif intact:
+        return _row_sum(w, r), mode
+    return _finish_row(w, r, _row_max(w, r))
 
 
 @_kernel
-def compact_rows(a: np.ndarray, sel: np.ndarray) -> None:
-    """``a[:len(sel)] = a[sel]`` in place, for increasing ``sel`` (rows only move towards the front)."""
-    for k in range(sel.shape[0]):
-        r = sel[k]
-        if r != k:
+def move_rows(fields: tuple, src: np.ndarray, dst: np.ndarray) -> None:
+    """``a[dst] = a[src]`` for every array ``a`` of ``fields`` (2-D byte views of the store's fields, one
+    row per store row); ``src`` and ``dst`` are disjoint."""
+    for a in fields:
+        for k in range(src.shape[0]):
+            r, d = src[k], dst[k]
             for q in range(a.shape[1]):
-                a[k, q] = a[r, q]
+                a[d, q] = a[r, q]
 
 
 @_kernel
-def symbol_signs(
-    i: np.ndarray,
-    j: np.ndarray,
+def guide_symbols(
+    gx: np.ndarray,
+    gy: np.ndarray,
+    wrow: np.ndarray,
+    ox: np.ndarray,
+    oy: np.ndarray,
     cut: np.ndarray,
     c3: np.ndarray,
     sax: np.ndarray,
-    sx: np.ndarray,
-    sy: np.ndarray,
+    amp: np.ndarray,
+    m: np.ndarray,
 ) -> None:
-    """The guide's per-axis signs (±1) of the treasure's window cell ``(i, j)`` under each store row's
-    symbol map (search.HeuristicSearch.guide)."""
-    for r in range(i.shape[0]):
-        sx[r] = 1.0 if _plus(i[r], cut[r, 0], c3[r], sax[r] == 0) else -1.0
-        sy[r] = 1.0 if _plus(j[r], cut[r, 1], c3[r], sax[r] == 1) else -1.0
+    """The guide's phase-2 symbols (search.HeuristicSearch.guide): for each store row, the treasure's
+    window cell ``(gx - ox, gy - oy)`` under the row's symbol map gives a sign ±1 per axis, and
+    ``m[wrow] = amp_x·s_x + j·amp_y·s_y`` (written as numpy evaluates that complex expression, signed
+    zeros included)."""
+    for r in range(wrow.shape[0]):
+        er = wrow[r]
+        c0, c1, c2 = c3[r, 0], c3[r, 1], c3[r, 2]
+        sx = 1.0 if _plus(gx[er] - ox[r], cut[r, 0], c0, c1, c2, sax[r] == 0) else -1.0
+        sy = 1.0 if _plus(gy[er] - oy[r], cut[r, 1], c0, c1, c2, sax[r] == 1) else -1.0
+        re = amp[r, 0] * sx
+        im = amp[r, 1] * sy
+        m[er] = complex(re + (0.0 * im - 0.0), 0.0 + (0.0 + im))
+
+
+@_inline
+def _entry_axis(w: np.ndarray, r: int, o: float, mu: float, hl: float, lo: float, hi: float) -> None:
+    """``w[r] = max(l - max(l), -700)`` with ``l = hl·(o + i - μ)²`` inside ``[lo, hi]``, ``-inf`` outside."""
+    s = w.shape[1]
+    mx = -np.inf
+    for i in range(s):
+        fi = float(i)
+        if fi < lo or fi > hi:
+            v = -np.inf
+        else:
+            t = (o + fi) - mu
+            v = hl * (t * t)
+        w[r, i] = v
+        mx = max(mx, v)
+    for i in range(s):
+        w[r, i] = max(w[r, i] - mx, -700.0)
 
 
 @_kernel
-def entry_log_weights(
+def enter_rows(
+    rows: np.ndarray,
+    px: np.ndarray,
+    py: np.ndarray,
+    lam: np.ndarray,
     wx: np.ndarray,
     wy: np.ndarray,
+    n0: int,
+    wrow: np.ndarray,
+    lx: np.ndarray,
+    ly: np.ndarray,
     ox: np.ndarray,
     oy: np.ndarray,
-    mux: np.ndarray,
-    muy: np.ndarray,
-    lam: np.ndarray,
     sup: np.ndarray,
+    vi: np.ndarray,
+    vj: np.ndarray,
+    vn: np.ndarray,
+    cut: np.ndarray,
+    c3: np.ndarray,
+    sax: np.ndarray,
+    amp: np.ndarray,
+    mode: np.ndarray,
+    params: tuple[float, float, float, float, bool],
 ) -> None:
-    """Entry into phase 2: ``w = max(l - max(l), -700)`` with ``l = -Λ(o + i - μ)²/2`` inside the support
-    (``-inf`` outside) per axis, as search.HeuristicSearch._enter computes them before ``exp``."""
-    m, s = wx.shape
-    for r in range(m):
-        hl = -0.5 * lam[r]
-        axes = ((wx[r], ox[r], mux[r], sup[r, 0], sup[r, 1]), (wy[r], oy[r], muy[r], sup[r, 2], sup[r, 3]))
-        for w, o, mu, lo, hi in axes:
-            mx = -np.inf
-            for i in range(s):
-                fi = float(i)
-                if fi < lo or fi > hi:
-                    v = -np.inf
-                else:
-                    t = (o + fi) - mu
-                    v = hl * (t * t)
-                w[i] = v
-                mx = max(mx, v)
-            for i in range(s):
-                w[i] = max(w[i] - mx, -700.0)
+    """search.HeuristicSearch._enter for episodes ``rows`` into store rows ``n0, n0+1, …``: the window
+    origin, the support (the context box just observed), the log-weights of HC's Gaussian ``N(μ, 1/Λ)``
+    minus their maximum, clamped at -700 (exponentiated afterwards by numpy; the clamped entries end
+    below the floor either way), and the empty symbol map; with ``search`` the visited list holds the
+    window centre ``(R, R)`` (the episode goes on: ``g ≠ rint(p)``).
 
-
-@_kernel
-def floor_weights(wx: np.ndarray, wy: np.ndarray, floor: float) -> None:
-    """``w[w < floor] = 0`` for both axes, in place."""
-    for w in (wx, wy):
-        for r in range(w.shape[0]):
-            for i in range(w.shape[1]):
-                v = w[r, i]
-                w[r, i] = v if v >= floor else 0.0
+    :param params: ``(R, h, height, width, search)``.
+    """
+    rad, h, height, width, search = params
+    for q in range(rows.shape[0]):
+        e = rows[q]
+        r = n0 + q
+        p_x, p_y, la = px[e], py[e], lam[e]
+        o_x = np.rint(p_x) - rad
+        o_y = np.rint(p_y) - rad
+        wrow[r] = e
+        ox[r] = o_x
+        oy[r] = o_y
+        sup[r, 0] = max(np.ceil(p_x - h), 0.0) - o_x
+        sup[r, 1] = min(np.floor(p_x + h), height) - o_x
+        sup[r, 2] = max(np.ceil(p_y - h), 0.0) - o_y
+        sup[r, 3] = min(np.floor(p_y + h), width) - o_y
+        hl = -0.5 * la
+        _entry_axis(lx, r, o_x, wx[e] / la, hl, sup[r, 0], sup[r, 1])
+        _entry_axis(ly, r, o_y, wy[e] / la, hl, sup[r, 2], sup[r, 3])
+        for c in range(vi.shape[1]):
+            vi[r, c] = 0
+            vj[r, c] = 0
+        vn[r] = 0
+        if search:
+            vi[r, 0] = int(rad)
+            vj[r, 0] = int(rad)
+            vn[r] = 1
+        cut[r, 0] = 0.0
+        cut[r, 1] = 0.0
+        c3[r, 0] = 0.0
+        c3[r, 1] = 0.0
+        c3[r, 2] = 0.0
+        sax[r] = -1
+        amp[r, 0] = 0.0
+        amp[r, 1] = 0.0
+        mode[r, 0] = 0
+        mode[r, 1] = 0
 
 
 @_kernel
@@ -329,42 +398,42 @@ def xi_update(
         bx1 = np.floor(px[r] + h) - ox[r]
         by0 = np.ceil(py[r] - h) - oy[r]
         by1 = np.floor(py[r] + h) - oy[r]
-        _xi_row(wx[r], wy[r], sup[r], bx0, bx1, by0, by1, xi[r])
+        _xi_row(wx, wy, sup, r, bx0, bx1, by0, by1, xi[r])
 
 
 @_inline
 def _best_unvisited(
-    ex: np.ndarray, ey: np.ndarray, vir: np.ndarray, vjr: np.ndarray, nv: int, bj: int
+    ex: np.ndarray, ey: np.ndarray, vi: np.ndarray, vj: np.ndarray, r: int, nv: int, bj: int,
+    flag: np.ndarray,
 ) -> tuple[int, int]:
-    """The most probable cell ``(i, j)`` not on the visited list (weights ``ex[i]·ey[j]``; ``bj`` is the
-    index of the largest ``ey``, which is 1). In a window row ``i`` without visited cells the best cell
-    is ``(i, bj)``; the few rows with visited cells are scanned with their visited columns masked out.
-    Exact (search.HeuristicSearch._best_unvisited finds the same cell by rank pairs; the two can differ
-    only between exactly equally probable cells)."""
-    s = ex.shape[0]
-    vrows = np.uint64(0)
+    """The most probable cell ``(i, j)`` not on row ``r``'s visited list (weights ``ex[r, i]·ey[r, j]``;
+    ``bj`` is the index of the largest ``ey``, which is 1). In a window row ``i`` without visited cells
+    the best cell is ``(i, bj)``; the few rows with visited cells are scanned with their visited cells
+    skipped. ``flag`` is zeroed scratch of length S (left zeroed). Exact
+    (search.HeuristicSearch._best_unvisited finds the same cell by rank pairs; the two can differ only
+    between exactly equally probable cells)."""
+    s = ex.shape[1]
     for q in range(nv):
-        vrows |= np.uint64(1) << np.uint64(vir[q])
+        flag[vi[r, q]] = True
     best_w = -1.0
     best_i = best_j = 0
+    eb = ey[r, bj]
     for i in range(s):
-        if (vrows >> np.uint64(i)) & np.uint64(1) == np.uint64(0):
-            w = ex[i] * ey[bj]
+        if not flag[i]:
+            w = ex[r, i] * eb
             if w > best_w:
                 best_w = w
                 best_i, best_j = i, bj
     for i in range(s):
-        if (vrows >> np.uint64(i)) & np.uint64(1) == np.uint64(1):
-            vcols = np.uint64(0)
-            for q in range(nv):
-                if vir[q] == i:
-                    vcols |= np.uint64(1) << np.uint64(vjr[q])
+        if flag[i]:
             for j in range(s):
-                if (vcols >> np.uint64(j)) & np.uint64(1) == np.uint64(0):
-                    w = ex[i] * ey[j]
+                if not _listed(vi, vj, r, nv, i, j):
+                    w = ex[r, i] * ey[r, j]
                     if w > best_w:
                         best_w = w
                         best_i, best_j = i, j
+    for q in range(nv):
+        flag[vi[r, q]] = False
     return best_i, best_j
 
 
@@ -400,11 +469,17 @@ def step(
     ay: np.ndarray,
     splits: np.ndarray,
     visits: np.ndarray,
+    mg: np.ndarray,
+    cum: np.ndarray,
+    flag: np.ndarray,
 ) -> None:
     """One phase-2 step of store rows ``r0 … r1-1``: with ``do_update``, search.HeuristicSearch._update
     (ξ, the residual symbol, the renormalisation), then _choose (the target of the
     move, the landing cell, the next symbol map). ``cx``, ``cy``, ``fx``, ``fy`` are indexed ``r - r0``;
     the observation (``px``, ``py``, ``xi``), ``skip`` and the outputs by the episode row ``wrow[r]``.
+
+    Rows are addressed as ``a[r, i]`` throughout, never as views ``a[r]``: every view would cost two
+    atomic reference-count updates.
 
     :param mode: per row and axis, the first index of the largest weight (1), kept up to date here.
     :param skip: episode rows that have ended: their store rows are left as they are (action 0).
@@ -414,14 +489,13 @@ def step(
     :param splits: incremented where a ξ split was taken (output).
     :param visits: incremented where the landing cell joined the visited list (output; the caller
         guarantees the lists' capacity).
+    :param mg: scratch ``(2, S)``: the per-axis marginals (visited cells excluded).
+    :param cum: scratch ``(2, S)``: their cumulative sums, shared by the ξ split and the symbol map.
+    :param flag: scratch ``(S,)`` of False (left so).
     """
     do_update, context, search, residual, want_split = flags
     split_below, h, k, height, width, diag, decided = params
     s = ex.shape[1]
-    mx = np.empty(s)
-    my = np.empty(s)
-    cum_x = np.empty(s)  # cumulative marginals, shared by the ξ split and the symbol map
-    cum_y = np.empty(s)
     for r in range(r0, r1):
         j0 = r - r0
         er = wrow[r]
@@ -429,29 +503,31 @@ def step(
             ax[er] = 0.0
             ay[er] = 0.0
             continue
-        exr, eyr, vir, vjr, nv = ex[r], ey[r], vi[r], vj[r], vn[r]
+        nv = vn[r]
+        c0, c1, c2 = c3[r, 0], c3[r, 1], c3[r, 2]
         if do_update:
             if context:
                 bx0 = np.ceil(px[er] - h) - ox[r]
                 bx1 = np.floor(px[er] + h) - ox[r]
                 by0 = np.ceil(py[er] - h) - oy[r]
                 by1 = np.floor(py[er] + h) - oy[r]
-                _xi_row(exr, eyr, sup[r], bx0, bx1, by0, by1, xi[er])
-            zx, bi = _update_axis(exr, residual, cx[j0], fx[j0], cut[r, 0], c3[r], sax[r] == 0, mode[r, 0])
-            zy, bj = _update_axis(eyr, residual, cy[j0], fy[j0], cut[r, 1], c3[r], sax[r] == 1, mode[r, 1])
+                _xi_row(ex, ey, sup, r, bx0, bx1, by0, by1, xi[er])
+            sx, sy = sax[r] == 0, sax[r] == 1
+            zx, bi = _update_axis(ex, r, residual, cx[j0], fx[j0], cut[r, 0], c0, c1, c2, sx, mode[r, 0])
+            zy, bj = _update_axis(ey, r, residual, cy[j0], fy[j0], cut[r, 1], c0, c1, c2, sy, mode[r, 1])
         else:  # rows whose largest weight is already exactly 1 (just entered, or updated by numpy)
-            zx, bi = _finish_row(exr, 1.0)
-            zy, bj = _finish_row(eyr, 1.0)
+            zx, bi = _finish_row(ex, r, 1.0)
+            zy, bj = _finish_row(ey, r, 1.0)
         if bi < 0:
-            bi = _argmax(exr)
+            bi = _argmax(ex, r)
         if bj < 0:
-            bj = _argmax(eyr)
+            bj = _argmax(ey, r)
         mode[r, 0] = bi
         mode[r, 1] = bj
         # -- the most probable unvisited cell (exact; search._rank_pairs) --------------------------------
-        if search and _listed(vir, vjr, nv, bi, bj):
-            bi, bj = _best_unvisited(exr, eyr, vir, vjr, nv, bj)
-        bw = exr[bi] * eyr[bj]
+        if search and _listed(vi, vj, r, nv, bi, bj):
+            bi, bj = _best_unvisited(ex, ey, vi, vj, r, nv, bj, flag)
+        bw = ex[r, bi] * ey[r, bj]
         t_x = ox[r] + bi
         t_y = oy[r] + bj
         split_axis = -1
@@ -459,37 +535,37 @@ def step(
         z = 0.0
         if residual or want_split:
             for i in range(s):
-                mx[i] = exr[i] * zy
-                my[i] = eyr[i] * zx
+                mg[0, i] = ex[r, i] * zy
+                mg[1, i] = ey[r, i] * zx
             z = zx * zy
             acc = 0.0
             for q in range(nv):
-                ii, jj = vir[q], vjr[q]
-                w = exr[ii] * eyr[jj]
-                mx[ii] -= w
-                my[jj] -= w
+                ii, jj = vi[r, q], vj[r, q]
+                w = ex[r, ii] * ey[r, jj]
+                mg[0, ii] -= w
+                mg[1, jj] -= w
                 acc += w
             z = z - acc
         # -- ξ split (search.HeuristicSearch._split) --------------------------------------------------------
         do_split = want_split and bw < split_below * z
         if do_split:
-            _cumsum(mx, cum_x, 0)
-            _cumsum(my, cum_y, 0)
+            _cumsum(mg, cum, 0, 0)
+            _cumsum(mg, cum, 1, 0)
             best = np.inf
             out_x = out_y = out_cut = 0.0
             out_axis = 0
             for axis in range(2):
                 if axis == 0:
-                    c, lo, hi, lo_o, hi_o = cum_x, sup[r, 0], sup[r, 1], sup[r, 2], sup[r, 3]
+                    lo, hi, lo_o, hi_o = sup[r, 0], sup[r, 1], sup[r, 2], sup[r, 3]
                     o_cut, o_oth, p_cut, p_oth = ox[r], oy[r], px[er], py[er]
                     size_cut, size_oth = height, width
                 else:
-                    c, lo, hi, lo_o, hi_o = cum_y, sup[r, 2], sup[r, 3], sup[r, 0], sup[r, 1]
+                    lo, hi, lo_o, hi_o = sup[r, 2], sup[r, 3], sup[r, 0], sup[r, 1]
                     o_cut, o_oth, p_cut, p_oth = oy[r], ox[r], py[er], px[er]
                     size_cut, size_oth = width, height
-                ct = _cut(c, _count_below(c, 0.5 * z), 0.5 * z, lo, max(hi - 1, lo))
+                ct = _cut(cum, axis, _count_below(cum, axis, 0.5 * z), 0.5 * z, lo, max(hi - 1, lo))
                 # (written with selects and non-short-circuit tests: these branches are unpredictable)
-                e = abs(c[ct] / z - 0.5)
+                e = abs(cum[axis, ct] / z - 0.5)
                 e = e if hi > lo else np.inf
                 a = o_cut + ct
                 cand0 = a - h
@@ -527,40 +603,41 @@ def step(
         inw = li_f >= 0 and li_f < s and lj_f >= 0 and lj_f < s
         li = int(_clip(li_f, 0.0, s - 1.0))
         lj = int(_clip(lj_f, 0.0, s - 1.0))
-        new_visit = search and inw and not _listed(vir, vjr, nv, li, lj)
+        new_visit = search and inw and not _listed(vi, vj, r, nv, li, lj)
         if residual:
             excluded = False
             if new_visit:
                 # the landing cell is excluded next step if the episode goes on
-                w = exr[li] * eyr[lj]
-                mx[li] -= w
-                my[lj] -= w
+                w = ex[r, li] * ey[r, lj]
+                mg[0, li] -= w
+                mg[1, lj] -= w
                 z -= w
                 excluded = True
             if not do_split:
-                _cumsum(mx, cum_x, 0)
-                _cumsum(my, cum_y, 0)
+                _cumsum(mg, cum, 0, 0)
+                _cumsum(mg, cum, 1, 0)
             elif excluded:  # only the entries from the landing cell on change
-                _cumsum(mx, cum_x, li)
-                _cumsum(my, cum_y, lj)
+                _cumsum(mg, cum, 0, li)
+                _cumsum(mg, cum, 1, lj)
             # -- the symbol map of the next step (search.HeuristicSearch._symbol_map) ----------------------
             z = max(z, 1e-300)
             for axis in range(2):
-                c = cum_x if axis == 0 else cum_y
-                cut[r, axis] = _cut(c, _count_below(c, 0.5 * z), 0.5 * z, 0.0, s - 2.0)
+                cut[r, axis] = _cut(cum, axis, _count_below(cum, axis, 0.5 * z), 0.5 * z, 0.0, s - 2.0)
                 if split_axis == axis:
                     a = split_cut
-                    fa = c[int(a)]
+                    fa = cum[axis, int(a)]
                     t1 = 0.5 * fa
                     t2 = 0.5 * (fa + z)
-                    c1 = float(_cut(c, _count_below(c, t1), t1, 0.0, max(a - 1, 0.0)))
-                    c2 = float(_cut(c, _count_below(c, t2), t2, a + 1, s - 2.0))
-                    c3[r, 0] = c1 if a >= 1 else -1.0
+                    q1 = _count_below(cum, axis, t1)
+                    q2 = _count_below(cum, axis, t2)
+                    e1 = float(_cut(cum, axis, q1, t1, 0.0, max(a - 1, 0.0)))
+                    e2 = float(_cut(cum, axis, q2, t2, a + 1, s - 2.0))
+                    c3[r, 0] = e1 if a >= 1 else -1.0
                     c3[r, 1] = a
-                    c3[r, 2] = c2 if a + 1 <= s - 2 else s + 1.0
+                    c3[r, 2] = e2 if a + 1 <= s - 2 else s + 1.0
             sax[r] = split_axis
-            dx = _row_max(mx) >= (1.0 - decided) * z
-            dy = _row_max(my) >= (1.0 - decided) * z
+            dx = _row_max(mg, 0) >= (1.0 - decided) * z
+            dy = _row_max(mg, 1) >= (1.0 - decided) * z
             if dx and not dy:
                 amp[r, 0], amp[r, 1] = 0.0, 1.0
             elif dy and not dx:
@@ -568,7 +645,8 @@ def step(
             else:
                 amp[r, 0], amp[r, 1] = diag, diag
         if new_visit:
-            vir[nv] = li
-            vjr[nv] = lj
+            vi[r, nv] = li
+            vj[r, nv] = lj
             vn[r] = nv + 1
             visits[er] += 1
+
