@@ -182,8 +182,8 @@ class HeuristicSearch(HeuristicTwoPhase):
         self.mode = np.zeros((0, 2), dtype=np.int64)  # first index of the largest weight (numba backend)
         self._buf: dict[str, np.ndarray] = {}  # the buffers behind the store's fields
         self._capacity = n
-        # scratch of the compiled step: per-axis marginals, their cumulative sums, a flag per window cell
-        self._scratch = (np.empty((2, s)), np.empty((2, s)), np.zeros(s, dtype=bool))
+        # scratch of the compiled step: per-axis marginals, their cumulative sums, flags per window index
+        self._scratch = (np.empty((2, s)), np.empty((2, s)), np.zeros((2, s), dtype=bool))
         self._finished: np.ndarray | None = None  # rows whose episodes ended (mark_finished)
 
     def mark_finished(self, finished: np.ndarray) -> None:

@@ -115,17 +115,31 @@ def _clip(x: float, lo: float, hi: float) -> float:
 
 
 @_inline
-def _cumsum(m: np.ndarray, out: np.ndarray, a: int, start: int) -> None:
-    """``out[a] = np.cumsum(m[a])``, recomputed from index ``start`` on (``out[a, :start]`` is up to date)."""
-    if start == 0:
-        acc = m[a, 0]
-        out[a, 0] = acc
-        start = 1
-    else:
-        acc = out[a, start - 1]
-    for i in range(start, m.shape[1]):
-        acc = acc + m[a, i]
-        out[a, i] = acc
+def _cumsum_stats(m: np.ndarray, out: np.ndarray, target: float) -> tuple[int, int, float, float]:
+    """``out = np.cumsum(m, axis=1)`` for the two rows of ``m`` (both sequential chains in one loop)
+    and, in the same pass, ``(out[a] < target).sum()`` and ``m[a].max()`` per row ``a``: counting while
+    the sums are in registers avoids reading them back right after they were stored (vector loads of
+    just-stored scalars stall)."""
+    a0 = m[0, 0]
+    a1 = m[1, 0]
+    out[0, 0] = a0
+    out[1, 0] = a1
+    q0 = 1 if a0 < target else 0
+    q1 = 1 if a1 < target else 0
+    h0 = a0
+    h1 = a1
+    for i in range(1, m.shape[1]):
+        v0 = m[0, i]
+        v1 = m[1, i]
+        a0 = a0 + v0
+        a1 = a1 + v1
+        out[0, i] = a0
+        out[1, i] = a1
+        q0 += a0 < target
+        q1 += a1 < target
+        h0 = max(h0, v0)
+        h1 = max(h1, v1)
+    return q0, q1, h0, h1
 
 
 @_inline
@@ -407,33 +421,40 @@ def _best_unvisited(
     flag: np.ndarray,
 ) -> tuple[int, int]:
     """The most probable cell ``(i, j)`` not on row ``r``'s visited list (weights ``ex[r, i]·ey[r, j]``;
-    ``bj`` is the index of the largest ``ey``, which is 1). In a window row ``i`` without visited cells
-    the best cell is ``(i, bj)``; the few rows with visited cells are scanned with their visited cells
-    skipped. ``flag`` is zeroed scratch of length S (left zeroed). Exact
-    (search.HeuristicSearch._best_unvisited finds the same cell by rank pairs; the two can differ only
-    between exactly equally probable cells)."""
+    ``bj`` is the index of the largest ``ey``). In a window row ``i`` without visited cells the best
+    cell is ``(i, bj)``; the few rows with visited cells are scanned with their visited cells skipped,
+    unless even ``(i, bj)`` could not beat the best found so far. ``flag`` is scratch ``(2, S)`` of
+    False (rows, columns; left so). Exact (search.HeuristicSearch._best_unvisited finds the same cell by
+    rank pairs; the two can differ only between exactly equally probable cells)."""
     s = ex.shape[1]
     for q in range(nv):
-        flag[vi[r, q]] = True
+        flag[0, vi[r, q]] = True
     best_w = -1.0
     best_i = best_j = 0
     eb = ey[r, bj]
     for i in range(s):
-        if not flag[i]:
+        if not flag[0, i]:
             w = ex[r, i] * eb
             if w > best_w:
                 best_w = w
                 best_i, best_j = i, bj
     for i in range(s):
-        if flag[i]:
+        # ex·ey[j] ≤ ex·ey[bj] (rounding is monotone): a row that cannot win is skipped
+        if flag[0, i] and ex[r, i] * eb > best_w:
+            for q in range(nv):
+                if vi[r, q] == i:
+                    flag[1, vj[r, q]] = True
             for j in range(s):
-                if not _listed(vi, vj, r, nv, i, j):
+                if not flag[1, j]:
                     w = ex[r, i] * ey[r, j]
                     if w > best_w:
                         best_w = w
                         best_i, best_j = i, j
+            for q in range(nv):
+                if vi[r, q] == i:
+                    flag[1, vj[r, q]] = False
     for q in range(nv):
-        flag[vi[r, q]] = False
+        flag[0, vi[r, q]] = False
     return best_i, best_j
 
 
@@ -491,7 +512,7 @@ def step(
         guarantees the lists' capacity).
     :param mg: scratch ``(2, S)``: the per-axis marginals (visited cells excluded).
     :param cum: scratch ``(2, S)``: their cumulative sums, shared by the ξ split and the symbol map.
-    :param flag: scratch ``(S,)`` of False (left so).
+    :param flag: scratch ``(2, S)`` of False (left so).
     """
     do_update, context, search, residual, want_split = flags
     split_below, h, k, height, width, diag, decided = params
@@ -549,8 +570,7 @@ def step(
         # -- ξ split (search.HeuristicSearch._split) --------------------------------------------------------
         do_split = want_split and bw < split_below * z
         if do_split:
-            _cumsum(mg, cum, 0, 0)
-            _cumsum(mg, cum, 1, 0)
+            qx, qy, _, _ = _cumsum_stats(mg, cum, 0.5 * z)
             best = np.inf
             out_x = out_y = out_cut = 0.0
             out_axis = 0
@@ -563,7 +583,7 @@ def step(
                     lo, hi, lo_o, hi_o = sup[r, 2], sup[r, 3], sup[r, 0], sup[r, 1]
                     o_cut, o_oth, p_cut, p_oth = oy[r], ox[r], py[er], px[er]
                     size_cut, size_oth = width, height
-                ct = _cut(cum, axis, _count_below(cum, axis, 0.5 * z), 0.5 * z, lo, max(hi - 1, lo))
+                ct = _cut(cum, axis, qx if axis == 0 else qy, 0.5 * z, lo, max(hi - 1, lo))
                 # (written with selects and non-short-circuit tests: these branches are unpredictable)
                 e = abs(cum[axis, ct] / z - 0.5)
                 e = e if hi > lo else np.inf
@@ -605,24 +625,17 @@ def step(
         lj = int(_clip(lj_f, 0.0, s - 1.0))
         new_visit = search and inw and not _listed(vi, vj, r, nv, li, lj)
         if residual:
-            excluded = False
             if new_visit:
                 # the landing cell is excluded next step if the episode goes on
                 w = ex[r, li] * ey[r, lj]
                 mg[0, li] -= w
                 mg[1, lj] -= w
                 z -= w
-                excluded = True
-            if not do_split:
-                _cumsum(mg, cum, 0, 0)
-                _cumsum(mg, cum, 1, 0)
-            elif excluded:  # only the entries from the landing cell on change
-                _cumsum(mg, cum, 0, li)
-                _cumsum(mg, cum, 1, lj)
             # -- the symbol map of the next step (search.HeuristicSearch._symbol_map) ----------------------
             z = max(z, 1e-300)
+            qx, qy, hx, hy = _cumsum_stats(mg, cum, 0.5 * z)
             for axis in range(2):
-                cut[r, axis] = _cut(cum, axis, _count_below(cum, axis, 0.5 * z), 0.5 * z, 0.0, s - 2.0)
+                cut[r, axis] = _cut(cum, axis, qx if axis == 0 else qy, 0.5 * z, 0.0, s - 2.0)
                 if split_axis == axis:
                     a = split_cut
                     fa = cum[axis, int(a)]
@@ -636,8 +649,8 @@ def step(
                     c3[r, 1] = a
                     c3[r, 2] = e2 if a + 1 <= s - 2 else s + 1.0
             sax[r] = split_axis
-            dx = _row_max(mg, 0) >= (1.0 - decided) * z
-            dy = _row_max(mg, 1) >= (1.0 - decided) * z
+            dx = hx >= (1.0 - decided) * z
+            dy = hy >= (1.0 - decided) * z
             if dx and not dy:
                 amp[r, 0], amp[r, 1] = 0.0, 1.0
             elif dy and not dx:
