@@ -151,10 +151,11 @@ def _count_below(c: np.ndarray, a: int, target: float) -> int:
 
 
 @_inline
-def _cut(c: np.ndarray, a: int, q: int, target: float, lo: float, hi: float) -> int:
-    """search.HeuristicSearch._nearest_cut for row ``a`` of ``c``, given ``q = (c[a] < target).sum()``."""
-    qi = int(_clip(float(q), lo, hi))
-    qm = int(_clip(float(qi - 1), lo, hi))
+def _cut(c: np.ndarray, a: int, q: int, target: float, lo: int, hi: int) -> int:
+    """search.HeuristicSearch._nearest_cut for row ``a`` of ``c``, given ``q = (c[a] < target).sum()``
+    (its bounds are whole numbers, so clipping in integers is the same)."""
+    qi = min(max(q, lo), hi)
+    qm = min(max(qi - 1, lo), hi)
     return qm if abs(c[a, qm] - target) < abs(c[a, qi] - target) else qi
 
 
@@ -583,7 +584,7 @@ def step(
                     lo, hi, lo_o, hi_o = sup[r, 2], sup[r, 3], sup[r, 0], sup[r, 1]
                     o_cut, o_oth, p_cut, p_oth = oy[r], ox[r], py[er], px[er]
                     size_cut, size_oth = width, height
-                ct = _cut(cum, axis, qx if axis == 0 else qy, 0.5 * z, lo, max(hi - 1, lo))
+                ct = _cut(cum, axis, qx if axis == 0 else qy, 0.5 * z, int(lo), int(max(hi - 1, lo)))
                 # (written with selects and non-short-circuit tests: these branches are unpredictable)
                 e = abs(cum[axis, ct] / z - 0.5)
                 e = e if hi > lo else np.inf
@@ -635,7 +636,7 @@ def step(
             z = max(z, 1e-300)
             qx, qy, hx, hy = _cumsum_stats(mg, cum, 0.5 * z)
             for axis in range(2):
-                cut[r, axis] = _cut(cum, axis, qx if axis == 0 else qy, 0.5 * z, 0.0, s - 2.0)
+                cut[r, axis] = _cut(cum, axis, qx if axis == 0 else qy, 0.5 * z, 0, s - 2)
                 if split_axis == axis:
                     a = split_cut
                     fa = cum[axis, int(a)]
@@ -643,8 +644,8 @@ def step(
                     t2 = 0.5 * (fa + z)
                     q1 = _count_below(cum, axis, t1)
                     q2 = _count_below(cum, axis, t2)
-                    e1 = float(_cut(cum, axis, q1, t1, 0.0, max(a - 1, 0.0)))
-                    e2 = float(_cut(cum, axis, q2, t2, a + 1, s - 2.0))
+                    e1 = float(_cut(cum, axis, q1, t1, 0, int(max(a - 1, 0.0))))
+                    e2 = float(_cut(cum, axis, q2, t2, int(a) + 1, s - 2))
                     c3[r, 0] = e1 if a >= 1 else -1.0
                     c3[r, 1] = a
                     c3[r, 2] = e2 if a + 1 <= s - 2 else s + 1.0
