@@ -38,8 +38,6 @@ _NO_RUNTIME: dict[str, Any] = {"_nrt": False}
 _kernel = njit(cache=True, error_model="numpy", **_NO_RUNTIME)
 _inline = njit(inline="always", cache=True, error_model="numpy", **_NO_RUNTIME)
 
-_NEG = -np.inf
-
 
 @_inline
 def _row_sum(a: np.ndarray, r: int) -> float:
