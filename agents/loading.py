@@ -4,8 +4,14 @@
 trained guide π_θ1 and scout π_θ2 run as *separate* callables, each on its own observation (o₁ = (p, g),
 o₂ = (m̂, p, ξ)) and its own memory (b₁, b₂), batched in torch under ``no_grad``; the environment, not the
 policy, applies the channel and its noise. :func:`play_episodes` runs any batched policy over a fixed
-set of episodes and reports p_fail and the learning diagnostics used during training (median final
+set of episodes through the evaluator (:func:`effcomm.evaluation.failure_probability`, the same episode
+loop and P_fail aggregation) and adds the learning diagnostics used during training (median final
 distance, fraction of episodes that reach ξ = 1).
+
+Importing this module registers the checkpoint loader ``rmaddpg`` (``*.zip``) with the core
+(:func:`effcomm.policies.register_loader`); the package also declares :func:`register` as the entry
+point ``effcomm.loaders: rmaddpg``, so that ``effcomm eval --policy model.zip`` finds it without
+importing the agents first.
 """
 
 from __future__ import annotations
@@ -21,7 +27,9 @@ import torch
 
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideObservation, GuideScoutGame, ScoutObservation, linf
-from effcomm.evaluation import episode_chunks, run_episodes, wilson_interval
+from effcomm.evaluation import EvalResult, failure_probability
+from effcomm.policies import register_loader
+from effcomm.runner import StepHook
 
 if TYPE_CHECKING:
     from agents.rmaddpg import RMADDPG, RMADDPGPolicy
@@ -146,43 +154,52 @@ def play_episodes(
     policy: Any, config: GuideScoutConfig, episodes: int, seed: int, chunk_size: int = 65536
 ) -> PlayResult:
     """Run a :class:`~effcomm.policies.BatchedPolicy` decentrally on episodes ``0 … episodes-1`` of ``seed``
-    (the evaluator's episode loop), also measuring the final l∞ distance and whether ξ = 1 was reached.
+    through the evaluator (:func:`~effcomm.evaluation.failure_probability`: its episode loop and its
+    P_fail and Wilson interval), also measuring the final l∞ distance and whether ξ = 1 was reached.
 
     :param policy: the batched policy (``reset``/``guide``/``scout``/``keep``).
     :param config: the game.
     :param episodes: number of episodes.
     :param seed: episode stream.
-    :param chunk_size: episodes per batch (rounded to whole stream blocks).
+    :param chunk_size: episodes per batch (rounded to whole stream blocks); does not change the result.
     """
-    steps_all, arrived_all, dist_all, xi_all = [], [], [], []
-    for start, stop in episode_chunks(episodes, chunk_size):
-        n = stop - start
-        reached = np.zeros(n, dtype=bool)
-        final = np.full(n, np.nan)
+    reached = np.zeros(episodes, dtype=bool)
+    final = np.full(episodes, np.nan)
 
-        def track(
-            game: GuideScoutGame, _policy: Any, _m: np.ndarray, _a: Any, reached: np.ndarray = reached,
-            final: np.ndarray = final,
-        ) -> None:
+    def track(start: int, stop: int) -> StepHook:
+        def hook(game: GuideScoutGame, _policy: Any, _m: np.ndarray, _a: Any) -> None:
+            ids = start + game.ids
             d = linf(game.gx - game.px, game.gy - game.py)
             live = game.live
-            reached[game.ids[live]] |= d[live] <= config.k / 2.0
+            reached[ids[live]] |= d[live] <= config.k / 2.0
             ended = game.just_finished
-            final[game.ids[ended]] = d[ended]
+            final[ids[ended]] = d[ended]
 
-        out = run_episodes(policy, config, seed, start, stop, on_step=track)
-        steps_all.append(out.steps)
-        arrived_all.append(out.arrived)
-        dist_all.append(final)
-        xi_all.append(reached)
-    arrived = np.concatenate(arrived_all)
-    failures = int((~arrived).sum())
-    return PlayResult(
-        episodes=int(episodes),
-        failures=failures,
-        p_fail=failures / max(episodes, 1),
-        ci95=wilson_interval(failures, episodes),
-        mean_steps=float(np.concatenate(steps_all).mean()),
-        median_final_distance=float(np.nanmedian(np.concatenate(dist_all))),
-        frac_reached_xi=float(np.concatenate(xi_all).mean()),
+        return hook
+
+    result = failure_probability(
+        policy, config, episodes, seed, chunk_size=chunk_size, on_chunk=track, tune_malloc=False
     )
+    assert isinstance(result, EvalResult)
+    return PlayResult(
+        episodes=result.episodes,
+        failures=result.failures,
+        p_fail=result.p_fail,
+        ci95=result.ci95,
+        mean_steps=result.mean_steps,
+        median_final_distance=float(np.nanmedian(final)),
+        frac_reached_xi=float(reached.mean()),
+    )
+
+
+def _is_zip(spec: str) -> bool:
+    return spec.endswith(".zip") or Path(spec).suffix == ".zip"
+
+
+def register() -> None:
+    """Register the ``rmaddpg`` checkpoint loader (``*.zip``) with :mod:`effcomm.policies` (idempotent;
+    the ``effcomm.loaders`` entry point)."""
+    register_loader("rmaddpg", _is_zip, load_batched_policy, "R-MADDPG *.zip")
+
+
+register()

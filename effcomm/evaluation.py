@@ -5,6 +5,7 @@
 chunks (bounded memory), optionally by several worker processes; episode ``i`` of a seed is always the
 same episode (:mod:`effcomm.envs.streams`) and aggregation runs over the per-episode arrays in episode
 order, so results are bit-identical for the same seed whatever the chunk size or number of workers.
+Each chunk is played by the one episode loop, :func:`effcomm.runner.run_episodes`.
 """
 
 from __future__ import annotations
@@ -20,14 +21,16 @@ import numpy as np
 
 from effcomm.allocator import tune_malloc as _tune_malloc
 from effcomm.envs.config import GuideScoutConfig
-from effcomm.envs.game import EpisodeOutcomes, GuideScoutGame
+from effcomm.envs.game import EpisodeOutcomes
 from effcomm.envs.streams import BLOCK
 from effcomm.policies import BatchedPolicy, make_policy
+from effcomm.runner import StepHook, run_episodes
 
 DEFAULT_EPISODES = 1_000_000
 DEFAULT_CHUNK = 65536
-#: Finished episodes are dropped from the working arrays once they are this fraction of the rows.
-DROP_FRACTION = 0.2
+
+#: ``on_chunk(start, stop)``: returns the ``on_step`` hook for the run of episodes ``start … stop-1``.
+ChunkHook = Callable[[int, int], StepHook]
 
 
 @dataclass
@@ -70,50 +73,6 @@ def wilson_interval(failures: int, n: int, z: float = 1.959963984540054) -> tupl
     lo = 0.0 if failures == 0 else max(0.0, centre - half)
     hi = 1.0 if failures == n else min(1.0, centre + half)
     return (lo, hi)
-
-
-StepHook = Callable[[GuideScoutGame, BatchedPolicy, np.ndarray, Any], None]
-
-
-def run_episodes(
-    policy: BatchedPolicy,
-    config: GuideScoutConfig,
-    seed: int,
-    start: int,
-    stop: int,
-    on_step: StepHook | None = None,
-) -> EpisodeOutcomes:
-    """Play episodes ``start … stop-1`` of ``seed`` with ``policy`` through the decentralized game.
-
-    Each step: the guide acts on o₁, the game applies the channel, the scout acts on o₂, the game moves
-    the scout; episodes that ended are dropped from the game and from the policy's memory.
-
-    :param policy: the scheme.
-    :param config: game parameters.
-    :param seed: run seed.
-    :param start: first episode index.
-    :param stop: one past the last episode index.
-    :param on_step: called as ``on_step(game, policy, m, a)`` after each move, before finished
-        episodes are dropped (used to trace rollouts).
-    """
-    game = GuideScoutGame.from_seed(config, seed, start, stop, compute_reward=False)
-    policy.reset(stop - start, config)
-    mark_finished = getattr(policy, "mark_finished", None)
-    for _ in range(config.steps_max):
-        m = policy.guide(game.guide_observation())
-        game.transmit(m)
-        a = policy.scout(game.scout_observation())
-        game.move(a)
-        if on_step is not None:
-            on_step(game, policy, m, a)
-        keep = game.drop_finished(DROP_FRACTION)
-        if game.n_live == 0:
-            break
-        if keep is not None:
-            policy.keep(keep)
-        elif mark_finished is not None and game.n_live < game.n_running:
-            mark_finished(~game.live)  # ended, not yet dropped: their actions are ignored
-    return game.outcomes
 
 
 def episode_chunks(episodes: int, chunk_size: int, workers: int = 1) -> Iterator[tuple[int, int]]:
@@ -167,6 +126,7 @@ def failure_probability(
     progress: bool = False,
     return_outcomes: bool = False,
     tune_malloc: bool = True,
+    on_chunk: ChunkHook | None = None,
 ) -> EvalResult | tuple[EvalResult, EpisodeOutcomes]:
     """Estimate ``P_fail`` of a scheme over ``episodes`` episodes of ``seed``.
 
@@ -182,6 +142,9 @@ def failure_probability(
     :param return_outcomes: also return the per-episode :class:`EpisodeOutcomes`.
     :param tune_malloc: keep freed memory in the evaluating processes (:mod:`effcomm.allocator`;
         faster, never changes a result); False leaves the C allocator's settings alone.
+    :param on_chunk: for extra per-episode measurements (``workers = 1`` only): called with each
+        chunk's episode range ``(start, stop)`` before it is played, it returns the ``on_step`` hook of
+        that chunk's :func:`~effcomm.runner.run_episodes` (whose ``game.ids`` are relative to ``start``).
     """
     _check_counts(episodes, seed, chunk_size, workers)
     t0 = time.perf_counter()
@@ -192,6 +155,8 @@ def failure_probability(
         policy_obj = policy
         if workers > 1:
             raise ValueError("workers > 1 needs the policy as a spec string")
+    if on_chunk is not None and workers > 1:
+        raise ValueError("on_chunk needs workers = 1 (the hooks run in this process)")
     ranges = list(episode_chunks(episodes, chunk_size, workers))
     bar = None
     if progress:
@@ -204,7 +169,8 @@ def failure_probability(
             if tune_malloc:
                 _tune_malloc()
             for start, stop in ranges:
-                parts.append(run_episodes(policy_obj, config, seed, start, stop))
+                hook = on_chunk(start, stop) if on_chunk is not None else None
+                parts.append(run_episodes(policy_obj, config, seed, start, stop, on_step=hook))
                 if bar is not None:
                     bar.update(stop - start)
         else:
@@ -246,7 +212,3 @@ def failure_probability(
         config=config.to_dict(),
     )
     return (result, outcomes) if return_outcomes else result
-
-
-#: Alias with the issue's wording.
-evaluate = failure_probability

@@ -12,14 +12,22 @@ whose episodes have ended (their messages and actions are ignored until ``keep``
 policy can skip their work. And ``warm_up(config)``: the evaluator calls it once before it starts worker
 processes (which fork from it), for one-time work such as loading compiled kernels.
 
-Policies are named by a spec string: a registered name (``hc-mmse``, ``hc-2phase``, …) or the path of
-a trained checkpoint (``*.zip``), loaded by the agent package that wrote it.
+Policies are named by a spec string: a registered name (``hc-mmse``, ``hc-2phase``, ``hc-search``, with
+options ``name:key=value,…``) or a checkpoint that a registered *loader* reads. The core knows no agent:
+an agent package registers a loader (:func:`register_loader`) when it is imported, and declares it as a
+Python entry point of the group :data:`LOADER_GROUP` (``[project.entry-points."effcomm.loaders"]`` in its
+``pyproject.toml``, naming a function of no arguments that registers it), which :func:`make_policy` reads
+the first time a spec is neither a policy name nor readable by the loaders registered so far. So
+``effcomm eval --policy model.zip`` works without importing the agents, and a second learner plugs in
+with a loader of its own.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
-from pathlib import Path
+from dataclasses import dataclass
+from importlib.metadata import entry_points
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -56,6 +64,29 @@ class BatchedPolicy(Protocol):
 PolicyFactory = Callable[..., BatchedPolicy]
 _REGISTRY: dict[str, PolicyFactory] = {}
 
+#: The modules that register the built-in policies (imported once, on first use of the registry).
+BUILTIN_MODULES = ("effcomm.heuristics",)
+_builtins_loaded = False
+
+#: Entry-point group of checkpoint loaders.
+LOADER_GROUP = "effcomm.loaders"
+
+
+@dataclass(frozen=True)
+class Loader:
+    """A reader of trained checkpoints (see :func:`register_loader`)."""
+
+    name: str
+    can_load: Callable[[str], bool]
+    load: Callable[[str], BatchedPolicy]
+    description: str = ""
+
+
+_LOADERS: dict[str, Loader] = {}
+#: Entry points that failed to load: name → one-line reason (reported when a spec finds no loader).
+_BROKEN_LOADERS: dict[str, str] = {}
+_entry_points_read = False
+
 
 def register_policy(name: str, factory: PolicyFactory) -> None:
     """Make ``name`` usable as ``--policy name``.
@@ -67,15 +98,71 @@ def register_policy(name: str, factory: PolicyFactory) -> None:
     _REGISTRY[name] = factory
 
 
+def register_loader(
+    name: str, can_load: Callable[[str], bool], load: Callable[[str], BatchedPolicy], description: str = ""
+) -> None:
+    """Make checkpoints that ``can_load`` accepts usable as ``--policy PATH`` (registering a name again
+    replaces its loader).
+
+    :param name: the loader's name (e.g. ``"rmaddpg"``), listed in error messages.
+    :param can_load: whether a spec is this loader's; should be cheap and not read the file (e.g. by
+        suffix), so that a missing or broken checkpoint gets the loader's own error from ``load``.
+    :param load: builds the policy from the spec; raises ``ValueError`` (one line) for a checkpoint it
+        cannot read.
+    :param description: what the loader reads, for error messages (e.g. ``"R-MADDPG *.zip"``).
+    """
+    _LOADERS[name] = Loader(name, can_load, load, description)
+
+
 def policy_names() -> list[str]:
-    """Registered policy names."""
+    """Registered policy names (the built-in heuristics and any registered since)."""
     _ensure_builtin()
     return sorted(_REGISTRY)
 
 
+def loader_names() -> list[str]:
+    """Names of the checkpoint loaders, those declared as entry points included."""
+    _read_entry_points()
+    return sorted(_LOADERS)
+
+
 def _ensure_builtin() -> None:
-    if not _REGISTRY:
-        import effcomm.heuristics  # noqa: F401  (registers the heuristics)
+    """Import the built-in policies' modules once (they call :func:`register_policy`), whatever else
+    has been registered before."""
+    global _builtins_loaded
+    if not _builtins_loaded:
+        _builtins_loaded = True
+        for module in BUILTIN_MODULES:
+            importlib.import_module(module)
+
+
+def _read_entry_points() -> None:
+    """Call, once, every registration function declared in the entry-point group :data:`LOADER_GROUP`."""
+    global _entry_points_read
+    if _entry_points_read:
+        return
+    _entry_points_read = True
+    for ep in entry_points(group=LOADER_GROUP):
+        try:
+            ep.load()()
+        except Exception as exc:  # noqa: BLE001 - a broken plug-in must not break the other policies
+            _BROKEN_LOADERS[ep.name] = f"{ep.value}: {type(exc).__name__}: {exc}".splitlines()[0]
+
+
+def _find_loader(spec: str) -> Loader | None:
+    for loader in _LOADERS.values():
+        if loader.can_load(spec):
+            return loader
+    return None
+
+
+def _loaders_text() -> str:
+    """The loaders (and broken entry points) for an error message, on one line."""
+    readers = [f"{lo.name} ({lo.description})" if lo.description else lo.name for lo in _LOADERS.values()]
+    text = f", or a checkpoint of a loader: {', '.join(readers)}" if readers else "; no checkpoint loader"
+    if _BROKEN_LOADERS:
+        text += "; loaders that failed to load: " + "; ".join(f"{k} ({v})" for k, v in _BROKEN_LOADERS.items())
+    return text
 
 
 def parse_spec(spec: str) -> tuple[str, dict[str, str | bool]]:
@@ -96,21 +183,23 @@ def parse_spec(spec: str) -> tuple[str, dict[str, str | bool]]:
 
 def make_policy(spec: str) -> BatchedPolicy:
     """Build the policy a spec names: a registered name (with options, ``hc-2phase:power=clip``) or a
-    checkpoint path (``.zip``).
+    checkpoint a registered loader reads (e.g. ``model.zip``, R-MADDPG; :func:`register_loader`).
 
     :param spec: policy spec or checkpoint path.
-    :raises ValueError: unknown name or option, or a checkpoint that is missing or unreadable.
+    :raises ValueError: unknown name or option, or a checkpoint that no loader reads or that is missing
+        or unreadable (one line).
     """
     _ensure_builtin()
-    if spec.endswith(".zip") or Path(spec).suffix == ".zip":
-        from agents.loading import load_batched_policy
-
-        return load_batched_policy(spec)
-    name, options = parse_spec(spec)
+    name, _, _ = spec.partition(":")
     if name not in _REGISTRY:
-        raise ValueError(
-            f"unknown policy {spec!r}; choose one of {', '.join(policy_names())} or a .zip checkpoint"
-        )
+        loader = _find_loader(spec)
+        if loader is None:
+            _read_entry_points()
+            loader = _find_loader(spec)
+        if loader is not None:
+            return loader.load(spec)
+        raise ValueError(f"unknown policy {spec!r}; choose one of {', '.join(policy_names())}{_loaders_text()}")
+    name, options = parse_spec(spec)
     try:
         return _REGISTRY[name](**options)
     except TypeError as exc:

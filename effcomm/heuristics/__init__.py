@@ -1,13 +1,23 @@
-"""Heuristic (hand-designed) schemes; importing this registers them as policies."""
+"""Heuristic (hand-designed) schemes, and the one place where the built-in policies are registered.
+
+:mod:`effcomm.policies` imports this package (``BUILTIN_MODULES``) the first time its registry is used.
+"""
 
 from __future__ import annotations
 
+from typing import Any
+
 from effcomm.heuristics.hc import HCOptions, HeuristicMMSE, HeuristicTwoPhase
+from effcomm.heuristics.search import HeuristicSearch
 from effcomm.policies import register_policy
+
+__all__ = ["HCOptions", "HeuristicMMSE", "HeuristicSearch", "HeuristicTwoPhase"]
+
+
+def _search(**options: Any) -> HeuristicSearch:
+    return HeuristicSearch(**options)
+
 
 register_policy("hc-mmse", lambda **options: HeuristicMMSE(HCOptions(**options)))
 register_policy("hc-2phase", lambda **options: HeuristicTwoPhase(HCOptions(**options)))
-
-from effcomm.heuristics.search import HeuristicSearch  # noqa: E402  (registers hc-search)
-
-__all__ = ["HCOptions", "HeuristicMMSE", "HeuristicSearch", "HeuristicTwoPhase"]
+register_policy("hc-search", _search)

@@ -54,7 +54,6 @@ import numpy as np
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideObservation, ScoutObservation
 from effcomm.heuristics.hc import GainRule, HCOptions, HeuristicTwoPhase, PowerRule
-from effcomm.policies import register_policy
 
 Backend = Literal["numba", "numpy"]
 
@@ -141,7 +140,7 @@ class HeuristicSearch(HeuristicTwoPhase):
         worker processes forked afterwards start with them (the evaluator calls this)."""
         if self.backend != "numba" or not self.active:
             return
-        from effcomm.evaluation import run_episodes
+        from effcomm.runner import run_episodes
 
         run_episodes(copy.copy(self), config, 0, 0, 256)  # a copy: reset() rebinds all of its state
 
@@ -708,10 +707,3 @@ class HeuristicSearch(HeuristicTwoPhase):
             out_axis = np.where(better, axis, out_axis)
             out_cut = np.where(better, cut, out_cut)
         return out_x, out_y, out_axis, out_cut, np.isfinite(best)
-
-
-def _factory(**options: bool | str) -> HeuristicSearch:
-    return HeuristicSearch(**options)  # type: ignore[arg-type]
-
-
-register_policy("hc-search", _factory)
