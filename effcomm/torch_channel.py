@@ -1,4 +1,4 @@
-"""The differentiable AWGN channel as a ``torch.nn.Module`` (the torch face of :class:`AWGNChannel`)."""
+"""The differentiable channel as ``torch.nn.Module``s (the torch face of :mod:`effcomm.channel`)."""
 
 from __future__ import annotations
 
@@ -8,13 +8,33 @@ from torch import nn
 from effcomm.channel import AWGNChannel
 
 
-class AWGNChannelLayer(nn.Module):
-    """Differentiable complex AWGN channel ``m̂ = P(m) + (σ_z/√2)·ε`` (paper Sec. III, Eq. 13).
+def project_disk(m: torch.Tensor) -> torch.Tensor:
+    """P: projection onto the unit disk (what the environment does to every message).
 
-    Complex symbols are real tensors whose last axis is (Re, Im). ``P`` projects onto the unit disk.
-    The noise is reparameterised: pass the environment's standard-normal sample ``eps`` so that the
-    policy uses exactly the noise realisation the environment applies, or leave it ``None`` to draw
-    fresh noise (e.g. the emulated channel in the critic target of Eq. 12).
+    :param m: ``(..., 2)`` symbols as (Re, Im).
+    """
+    return m / torch.clamp(torch.linalg.vector_norm(m, dim=-1, keepdim=True), min=1.0)
+
+
+class ChannelLayer(nn.Module):
+    """Differentiable ``m̂ = P(m) + z`` with the environment's noise realisation ``z`` (Eq. 13).
+
+    The environment owns the channel: it exposes this step's noise already scaled by its σ_z/√2
+    (``obs["noise"]`` of :class:`~effcomm.envs.GuideScoutEnv`), so the layer holds no SNR and a policy
+    built on it is right at whatever SNR the environment runs. Complex symbols are real tensors whose
+    last axis is (Re, Im); the gradient flows from m̂ back into the transmitter.
+    """
+
+    def forward(self, m: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """:param m: ``(..., 2)`` transmitted symbols. :param z: ``(..., 2)`` the environment's noise."""
+        return project_disk(m) + z
+
+
+class AWGNChannelLayer(nn.Module):
+    """Differentiable complex AWGN channel ``m̂ = P(m) + (σ_z/√2)·ε`` at a fixed SNR (paper Sec. III).
+
+    For emulating the channel where no environment supplies the noise (e.g. an unrolled game in a
+    warm start); pass standard normals ``eps`` or leave ``None`` to draw fresh noise.
 
     :param snr_db: SNR in dB, within [-60, 60].
     """

@@ -10,6 +10,7 @@ from stable_baselines3.common.env_checker import check_env
 
 import effcomm.envs  # noqa: F401  (registers the ids)
 from effcomm.envs import ENV_IDS, GuideScoutConfig, GuideScoutEnv, GuideScoutGame, context_bit, shaping_reward
+from effcomm.envs.rules import linf
 from effcomm.envs.streams import ArrayNoise
 
 
@@ -56,13 +57,15 @@ def _game(g, cfg=None, eps=None):
 def test_context_bit_hand_made():
     g = np.array([[100, 100]] * 4, dtype=float)
     p = np.array([[116, 84], [116.01, 100], [100, 100], [83.9, 100]])
-    assert context_bit(g, p, 32.0).tolist() == [True, False, True, False]
+    u = g - p
+    assert context_bit(linf(u[:, 0], u[:, 1]), 32.0).tolist() == [True, False, True, False]
+    assert not context_bit(linf(u[:, 0], u[:, 1]), 32.0, context=False).any()
 
 
 def test_reward_eqs_9_to_11():
     u = np.array([[0.0, 0.0], [3.0, -4.0], [0.5, 0.5], [0.6, 0.0]])
     arrived = np.max(np.abs(u), axis=1) <= 0.5
-    r = shaping_reward(u, 45, arrived)
+    r = shaping_reward(u[:, 0], u[:, 1], 45, arrived)
     expected = [10.0, -(10 / 45) * np.log(8.0), 10.0 - (10 / 45) * np.log(2.0), -(10 / 45) * np.log(1.6)]
     np.testing.assert_allclose(r, expected)
 
@@ -120,11 +123,17 @@ def test_scout_observation_has_no_treasure():
 def test_env_applies_its_own_noise_and_power_constraint():
     env = GuideScoutEnv(snr_db=3.0)
     obs, _ = env.reset(seed=5)
-    eps = obs["noise"].astype(float)
+    z = obs["noise"].astype(float)  # this step's noise, scaled by the env's σ_z/√2
     _, _, _, _, info = env.step(np.array([5.0, 5.0, 0.0, 0.0], dtype=np.float32))  # clipped to box, then disk
-    sd = np.sqrt(10 ** (-0.3) / 2)
-    expected = np.sqrt(0.5) * (1 + 1j) + sd * (eps[0] + 1j * eps[1])
+    expected = np.sqrt(0.5) * (1 + 1j) + (z[0] + 1j * z[1])
     assert info["mhat"] == pytest.approx(expected, abs=1e-6)
+    # The observed noise has the env's per-axis standard deviation σ_z/√2 (SNR 3 dB).
+    sd = np.sqrt(10 ** (-0.3) / 2)
+    zs = []
+    for _ in range(400):
+        obs, _ = env.reset()
+        zs.append(obs["noise"])
+    assert np.std(np.asarray(zs)) == pytest.approx(sd, rel=4 / np.sqrt(800))
 
 
 def test_env_nan_action_is_refused():

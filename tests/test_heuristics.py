@@ -74,7 +74,8 @@ class _JointHC:
         o = obs["guide"].astype(np.float64)
         p, g = o[None, :2], o[None, 2:]
         m = self.policy.guide(GuideObservation(p[:, 0], p[:, 1], g[:, 0], g[:, 1]))
-        mhat = self.channel.apply(m, self.channel.noise_from_normals(obs["noise"].astype(np.float64)[None]))
+        z = obs["noise"].astype(np.float64)  # the env's noise, already scaled by its σ_z/√2
+        mhat = self.channel.apply(m, np.array([z[0] + 1j * z[1]]))
         xi = obs["scout"][None, 2] > 0.5
         ax, ay = self.policy.scout(ScoutObservation(mhat, p[:, 0], p[:, 1], xi))
         return np.array([m[0].real, m[0].imag, ax[0] / self.cfg.k, ay[0] / self.cfg.k], dtype=np.float32)

@@ -83,7 +83,8 @@ def test_save_load_in_fresh_process_gives_identical_predictions(trained: Path, t
 def test_load_restores_everything_needed_to_continue(trained: Path) -> None:
     model = RMADDPG.load(trained)
     assert model.num_timesteps == 8 * 60 and model._n_updates > 0 and model._episode_num > 0
-    assert model.policy.snr_db == 10.0 and model.policy.k == 4.0 and model.policy.height == 32.0
+    assert model.policy.k == 4.0 and model.policy.height == 32.0 and model.policy.context
+    assert not hasattr(model.policy, "snr_db")  # the environment owns the channel
     for online, target in model.policy.target_pairs():
         assert any(
             not torch.equal(a, b) for a, b in zip(online.parameters(), target.parameters(), strict=True)

@@ -6,8 +6,9 @@ activations, followed by a linear head; the actors' heads end in ``tanh``.
 * Guide actor π_θ1(o₁, b₁): o₁ = (p, g), normalized inside the network by the world size (plus the
   displacement g − p in world and step units, a fixed function of o₁); its two tanh outputs are mapped
   smoothly into the unit disk (|m| ≤ 1, the per-use power constraint of Sec. III).
-* Channel: :class:`effcomm.torch_channel.AWGNChannelLayer`, ``m̂ = P(m) + (σ_z/√2)·ε`` with the
-  environment's ε (``obs["noise"]``), so that gradients flow from the scout back into the guide (Eq. 13).
+* Channel: :class:`effcomm.torch_channel.ChannelLayer`, ``m̂ = P(m) + z`` with the environment's noise
+  realisation z (``obs["noise"]``, already scaled by the environment's σ_z), so that gradients flow from
+  the scout back into the guide (Eq. 13). The policy holds no SNR: the environment owns the channel.
 * Scout actor π_θ2(o₂, b₂): o₂ = (Re m̂, Im m̂, p normalized, ξ) — structurally never g; with
   ``context=False`` ξ is not an input (the paper's ablation). Its tanh output is ``a/k``, i.e. the step
   ``a ∈ [−k, k]²`` in units of k (the env's action convention).
@@ -31,7 +32,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 from torch.nn import functional as F
 
-from effcomm.torch_channel import AWGNChannelLayer
+from effcomm.torch_channel import ChannelLayer, project_disk
 
 
 class RecurrentNet(nn.Module):
@@ -84,11 +85,6 @@ def square_to_disk(u: torch.Tensor) -> torch.Tensor:
     return torch.stack((x * torch.sqrt(1.0 - 0.5 * y * y), y * torch.sqrt(1.0 - 0.5 * x * x)), dim=-1)
 
 
-def project_disk(m: torch.Tensor) -> torch.Tensor:
-    """Projection onto the unit disk (what the environment does to every message). :param m: ``(..., 2)``."""
-    return m / torch.clamp(torch.linalg.vector_norm(m, dim=-1, keepdim=True), min=1.0)
-
-
 class Hidden(NamedTuple):
     """Memories of one step: guide b₁, scout b₂, critic h, each ``(n, gru_size)``."""
 
@@ -106,7 +102,7 @@ class RMADDPGPolicy(BasePolicy):
     :param height: world size H (positions are divided by it); default: from the observation space.
     :param width: world size W; default: from the observation space.
     :param k: the scout's maximum step (for the displacement features); default ``max(H, W)/16``.
-    :param snr_db: SNR of the differentiable channel (Eq. 13); must match the environment.
+    :param snr_db: ignored (checkpoints written before the environment owned the channel store it).
     :param context: whether the scout receives ξ (False: the no-context ablation).
     :param net_arch: feed-forward widths before each GRU cell (Table I: ``[64, 64]``).
     :param gru_size: GRU cell width (Table I: 64).
@@ -126,7 +122,7 @@ class RMADDPGPolicy(BasePolicy):
         height: float | None = None,
         width: float | None = None,
         k: float | None = None,
-        snr_db: float = 0.0,
+        snr_db: float | None = None,
         context: bool = True,
         net_arch: list[int] | tuple[int, ...] = (64, 64),
         gru_size: int = 64,
@@ -149,7 +145,6 @@ class RMADDPGPolicy(BasePolicy):
         self.height = float(height if height is not None else high[0])
         self.width = float(width if width is not None else high[1])
         self.k = float(k if k is not None else max(self.height, self.width) / 16.0)
-        self.snr_db = float(snr_db)
         self.context = bool(context)
         self.net_arch = tuple(int(w) for w in net_arch)
         self.gru_size = int(gru_size)
@@ -169,7 +164,7 @@ class RMADDPGPolicy(BasePolicy):
         for online, target in self.target_pairs():
             target.load_state_dict(online.state_dict())
             target.requires_grad_(False)
-        self.channel = AWGNChannelLayer(self.snr_db)
+        self.channel = ChannelLayer()
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -195,7 +190,6 @@ class RMADDPGPolicy(BasePolicy):
             height=self.height,
             width=self.width,
             k=self.k,
-            snr_db=self.snr_db,
             context=self.context,
             net_arch=list(self.net_arch),
             gru_size=self.gru_size,
@@ -289,7 +283,7 @@ class RMADDPGPolicy(BasePolicy):
         m, b1_new = self.guide(obs["guide"], b1, target)
         if sigma > 0.0:
             assert generator is not None, "exploration noise needs a generator"
-            w = torch.from_numpy(generator.standard_normal((m.shape[0], 4)).astype(np.float32))
+            w = torch.from_numpy(generator.standard_normal((m.shape[0], 4)).astype(np.float32)).to(m.device)
             m = project_disk(torch.clamp(m + sigma * w[:, 0:2], -1.0, 1.0))
         mhat = self.channel(m, obs["noise"])
         a, b2_new = self.scout(mhat, obs["scout"], b2, target)
@@ -347,7 +341,9 @@ class RMADDPGPolicy(BasePolicy):
             b1 = torch.as_tensor(np.asarray(state[0], dtype=np.float32), device=self.device).reshape(n, -1)
             b2 = torch.as_tensor(np.asarray(state[1], dtype=np.float32), device=self.device).reshape(n, -1)
         if episode_start is not None:
-            keep = torch.as_tensor(1.0 - np.asarray(episode_start, dtype=np.float32).reshape(n, 1))
+            keep = torch.as_tensor(
+                1.0 - np.asarray(episode_start, dtype=np.float32).reshape(n, 1), device=self.device
+            )
             b1, b2 = b1 * keep, b2 * keep
         with torch.no_grad():
             action, b1, b2 = self.joint_actor(obs, b1, b2)

@@ -38,6 +38,29 @@ from agents.rmaddpg.policies import Hidden, RMADDPGPolicy, noise_sigma
 SelfRMADDPG = TypeVar("SelfRMADDPG", bound="RMADDPG")
 
 
+#: The parts of the game a trained policy is specific to (checked against the env it is used on).
+WORLD_KEYS = ("height", "width", "k", "context")
+
+
+def check_world(world: Any, config: Any, what: str) -> None:
+    """One-line ``ValueError`` if a policy's world (H, W, k, context) differs from the game's config.
+
+    :param world: a mapping or object with (some of) :data:`WORLD_KEYS` (the policy's kwargs or the policy).
+    :param config: the env's :class:`~effcomm.envs.config.GuideScoutConfig`.
+    :param what: how to name the policy in the message.
+    """
+    get = world.get if isinstance(world, dict) else (lambda key, default=None: getattr(world, key, default))
+    diffs = []
+    for key in WORLD_KEYS:
+        mine, theirs = get(key, None), getattr(config, key)
+        if mine is not None and (
+            bool(mine) != bool(theirs) if key == "context" else float(mine) != float(theirs)
+        ):
+            diffs.append(f"{key} {mine!r} vs {theirs!r}")
+    if diffs:
+        raise ValueError(f"{what} was built for another world than the env's: {', '.join(diffs)}")
+
+
 def _check(condition: bool, message: str) -> None:
     if not condition:
         raise ValueError(message)
@@ -167,14 +190,18 @@ class RMADDPG(OffPolicyAlgorithm):
 
     # -- set-up ----------------------------------------------------------------------------------
     def _setup_model(self) -> None:
-        """Fill the policy's world/channel arguments from the env's config, build buffer and networks."""
+        """Fill the policy's world arguments from the env's config (refusing a checkpoint or explicit
+        ``policy_kwargs`` whose world differs), build buffer and networks. The SNR is not a policy
+        argument: the environment owns the channel and hands its noise to the policy."""
+        self.policy_kwargs.pop("snr_db", None)  # stored by checkpoints from before the env owned σ_z
         if self.env is not None:
             try:
                 config = self.env.get_attr("config")[0]
             except AttributeError:
                 config = None
             if config is not None:
-                for key in ("height", "width", "k", "snr_db", "context"):
+                check_world(self.policy_kwargs, config, "the model")
+                for key in WORLD_KEYS:
                     self.policy_kwargs.setdefault(key, getattr(config, key))
         self.replay_buffer_kwargs.setdefault("hidden_size", self.policy_kwargs.get("gru_size", 64))
         super()._setup_model()
@@ -280,11 +307,11 @@ class RMADDPG(OffPolicyAlgorithm):
                 rewards,
                 dones,
                 infos,
-                hidden=torch.stack(hid, dim=1).numpy(),
-                next_hidden=torch.stack((b1, b2, h), dim=1).numpy(),
+                hidden=torch.stack(hid, dim=1).cpu().numpy(),
+                next_hidden=torch.stack((b1, b2, h), dim=1).cpu().numpy(),
             )
             self._last_obs = new_obs  # type: ignore[assignment]
-            keep = torch.as_tensor(~dones, dtype=torch.float32).unsqueeze(1)
+            keep = torch.as_tensor(~dones, dtype=torch.float32, device=b1.device).unsqueeze(1)
             self._hidden = Hidden(b1 * keep, b2 * keep, h * keep)
             self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
             self._on_step()

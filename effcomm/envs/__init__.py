@@ -13,10 +13,9 @@ from effcomm.envs.game import (
     GuideScoutGame,
     ScoutObservation,
     StepResult,
-    context_bit,
-    shaping_reward,
 )
 from effcomm.envs.guide_scout import GuideScoutEnv
+from effcomm.envs.rules import context_bit, shaping_reward
 
 ENV_IDS: dict[str, dict[str, Any]] = {
     # The paper's setting (Sec. V): 512×512, k = 32, steps_max = 45, SNR 0 dB.

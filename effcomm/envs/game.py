@@ -1,18 +1,23 @@
 """The guide–scout game, vectorized over episodes, with a decentralized stepping API.
 
-One step ``t`` of the MA-POMDP (paper Sec. III) is three calls, in this order::
+One step ``t`` of the MA-POMDP (paper Sec. III) is four calls, in this order, and a fifth between steps::
 
     obs1 = game.guide_observation()          # o₁ = (p⁽ᵗ⁻¹⁾, g): the guide sees everything
     mhat = game.transmit(m)                  # the environment applies the channel: m̂ = P(m) + z
     obs2 = game.scout_observation()          # o₂ = (m̂⁽ᵗ⁾, p⁽ᵗ⁻¹⁾, ξ⁽ᵗ⁻¹⁾): never g
     result = game.move(a)                    # p⁽ᵗ⁾ = clip(p⁽ᵗ⁻¹⁾ + clip(a, -k, k), world)
-    keep = game.drop_finished()              # finished episodes leave the working arrays
+    keep = game.drop_finished()              # finished episodes leave the working arrays (evaluator)
+    # or: game.restart(rows, g)              # new episodes in place of finished ones (SB3 vector env)
+
+This is the one implementation of the game: the evaluator, the Gymnasium env
+(:mod:`effcomm.envs.guide_scout`) and the SB3 vector env (:mod:`effcomm.envs.vec_env`) are adapters over
+it, and the step's rules (move, ξ, arrival, reward) are the functions of :mod:`effcomm.envs.rules`.
 
 The game owns the noise realisation (a :class:`~effcomm.envs.streams.NoiseSource`) and enforces the
 power constraint by projecting every message onto the unit disk. Termination is checked after each move
-(``‖g − p⁽ᵗ⁾‖∞ ≤ 0.5``; an episode whose treasure is the start cell still needs one step), truncation at
-``t = steps_max``. Finished episodes are dropped, so they stop costing work; their outcomes stay in
-:attr:`GuideScoutGame.outcomes`. Arrays are stored per axis (x and y separately) for speed.
+(``‖g − p⁽ᵗ⁾‖∞ ≤ 0.5``; an episode whose treasure is the start cell still needs one step), truncation when
+a row has taken ``steps_max`` steps. Finished episodes are dropped, so they stop costing work; their
+outcomes stay in :attr:`GuideScoutGame.outcomes`. Arrays are stored per axis (x and y separately) for speed.
 """
 
 from __future__ import annotations
@@ -22,8 +27,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from effcomm.channel import AWGNChannel, project_unit_disk
+from effcomm.envs import rules
 from effcomm.envs.config import GuideScoutConfig
+from effcomm.envs.rules import linf
 from effcomm.envs.streams import NoiseSource, chunk_streams
+
+__all__ = ["EpisodeOutcomes", "GuideObservation", "GuideScoutGame", "ScoutObservation", "StepResult", "linf"]
 
 
 def _pairs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -100,36 +109,6 @@ class EpisodeOutcomes:
         )
 
 
-def context_bit(g: np.ndarray, p: np.ndarray, k: float) -> np.ndarray:
-    """ξ = 1{‖g − p‖∞ ≤ k/2} (paper Sec. III).
-
-    :param g: treasure positions ``(n, 2)``.
-    :param p: scout positions ``(n, 2)``.
-    :param k: maximum step size.
-    """
-    u = g - p
-    return linf(u[..., 0], u[..., 1]) <= k / 2.0
-
-
-def linf(ux: np.ndarray, uy: np.ndarray) -> np.ndarray:
-    """max(|u_x|, |u_y|), the l∞ norm of per-axis arrays."""
-    return np.maximum(np.abs(ux), np.abs(uy))
-
-
-def shaping_reward(u: np.ndarray, steps_max: int, arrived: np.ndarray) -> np.ndarray:
-    """Eqs. (9)–(11): ``r = 10·1{arrived} − (10/steps_max)·log(‖u‖₁ + 1)``.
-
-    ``arrived`` is ``‖g − p⁽ᵗ⁾‖∞ ≤ 0.5`` (Eq. 10); ``u`` is the displacement used by Eq. (11), measured
-    after or before the move as :attr:`GuideScoutConfig.reward_distance` says.
-
-    :param u: treasure minus scout position ``(n, 2)``.
-    :param steps_max: episode length limit.
-    :param arrived: termination flags ``(n,)``.
-    """
-    r_dist = -(10.0 / steps_max) * np.log(np.sum(np.abs(u), axis=-1) + 1.0)
-    return np.where(arrived, 10.0, 0.0) + r_dist
-
-
 class GuideScoutGame:
     """A batch of guide–scout episodes stepped together (decentralized API).
 
@@ -151,14 +130,14 @@ class GuideScoutGame:
         self.compute_reward = compute_reward
         n = g.shape[0]
         self.outcomes = EpisodeOutcomes.empty(n)
-        self.t = 0
-        self._half_k = config.k / 2.0
+        self.t = 0  # calls of move() since the game was made
         # Working arrays for the running episodes only.
         self.ids = np.arange(n)
         self.gx = g[:, 0].astype(np.float64)
         self.gy = g[:, 1].astype(np.float64)
         self.px = np.full(n, config.start[0])
         self.py = np.full(n, config.start[1])
+        self.steps = np.zeros(n, dtype=np.int64)  # steps taken in each row's current episode
         self.xi = self._context(linf(self.gx - self.px, self.gy - self.py))
         self.mhat = np.zeros(n, dtype=np.complex128)
         self.last_eps = np.zeros((n, 2))
@@ -216,9 +195,7 @@ class GuideScoutGame:
         return _pairs(self.gx, self.gy)
 
     def _context(self, dist_inf: np.ndarray) -> np.ndarray:
-        if not self.config.context:
-            return np.zeros(dist_inf.shape[0], dtype=bool)
-        return dist_inf <= self._half_k
+        return rules.context_bit(dist_inf, self.config.k, self.config.context)
 
     def guide_observation(self) -> GuideObservation:
         """o₁⁽ᵗ⁾ = (p⁽ᵗ⁻¹⁾, g) for the running episodes."""
@@ -254,7 +231,7 @@ class GuideScoutGame:
         else:
             eps = self.noise.draw(self.ids)
         self.last_eps = eps
-        sd = self.channel.noise_std_per_axis
+        sd = self.channel.noise_std_per_axis  # z = (σ_z/√2)·ε per axis (effcomm.channel)
         mhat = np.empty_like(m)
         mhat.real = m.real + sd * eps[:, 0]
         mhat.imag = m.imag + sd * eps[:, 1]
@@ -288,33 +265,53 @@ class GuideScoutGame:
             raise ValueError("action contains NaN")
         c, k = self.config, self.config.k
         px_before, py_before = self.px, self.py
-        px = px_before + np.clip(ax, -k, k)
-        py = py_before + np.clip(ay, -k, k)
-        np.clip(px, 0.0, c.height, out=px)
-        np.clip(py, 0.0, c.width, out=py)
-        self.px, self.py = px, py
+        px = self.px = rules.move(px_before, ax, k, c.height)
+        py = self.py = rules.move(py_before, ay, k, c.width)
         self.t += 1
+        self.steps += 1
         self._turn = 0
         ux = self.gx - px
         uy = self.gy - py
         dist_inf = linf(ux, uy)
-        terminated = dist_inf <= 0.5
-        if self.t >= c.steps_max:
-            truncated = ~terminated
-            self._done = np.ones_like(terminated)
-        else:
-            truncated = np.zeros_like(terminated)
-            self._done = terminated
+        terminated = rules.arrived(dist_inf)
+        out_of_time = self.steps >= c.steps_max
+        truncated = out_of_time & ~terminated
+        self._done = terminated | out_of_time
         self._terminated = terminated
         reward = None
         if self.compute_reward:
             if c.reward_distance == "after":
-                u = np.stack([ux, uy], axis=1)
+                reward = rules.shaping_reward(ux, uy, c.steps_max, terminated)
             else:
-                u = np.stack([self.gx - px_before, self.gy - py_before], axis=1)
-            reward = shaping_reward(u, c.steps_max, terminated)
+                reward = rules.shaping_reward(
+                    self.gx - px_before, self.gy - py_before, c.steps_max, terminated
+                )
         self.xi = self._context(dist_inf)
         return StepResult(reward=reward, terminated=terminated, truncated=truncated)
+
+    def restart(self, rows: np.ndarray, g: np.ndarray) -> None:
+        """Start new episodes in place in ``rows`` (the SB3 vector env's auto-reset): treasure ``g``, the
+        scout back at the start, step count, power and ξ reset. Outcomes are not recorded for restarted
+        rows (call :meth:`drop_finished` first if they are wanted); the noise source is the caller's to
+        restart (see :class:`~effcomm.envs.streams.EpisodeNoise`). Call between :meth:`move` and the next
+        :meth:`transmit`.
+
+        :param rows: indices of the working rows to restart.
+        :param g: their new integer treasures ``(len(rows), 2)``.
+        """
+        if self._turn != 0:
+            raise RuntimeError("restart() between transmit() and move()")
+        g = np.asarray(g)
+        self.gx[rows] = g[:, 0]
+        self.gy[rows] = g[:, 1]
+        self.px[rows] = self.config.start[0]
+        self.py[rows] = self.config.start[1]
+        self.steps[rows] = 0
+        self._power_sum[rows] = 0.0
+        self._power_max[rows] = 0.0
+        self._done[rows] = False
+        self._terminated[rows] = False
+        self.xi[rows] = self._context(linf(self.gx[rows] - self.px[rows], self.gy[rows] - self.py[rows]))
 
     def drop_finished(self, min_fraction: float = 0.0) -> np.ndarray | None:
         """Record the outcomes of episodes that ended in the last :meth:`move` and drop finished rows.
@@ -330,7 +327,7 @@ class GuideScoutGame:
         if done.any():
             ended = self.ids[done]
             out = self.outcomes
-            out.steps[ended] = self.t
+            out.steps[ended] = self.steps[done]
             out.arrived[ended] = self._terminated[done]
             out.power_sum[ended] = self._power_sum[done]
             out.power_max[ended] = self._power_max[done]
@@ -341,7 +338,7 @@ class GuideScoutGame:
             return None
         keep = ~self._finished
         idx = np.flatnonzero(keep)
-        for name in ("ids", "gx", "gy", "px", "py", "xi", "mhat", "_power_sum", "_power_max"):
+        for name in ("ids", "gx", "gy", "px", "py", "steps", "xi", "mhat", "_power_sum", "_power_max"):
             setattr(self, name, getattr(self, name).take(idx))
         self._finished = np.zeros(idx.shape[0], dtype=bool)
         self._n_finished = 0

@@ -4,10 +4,11 @@ Observation (a ``Dict``; positions in world units):
 
 * ``"guide"`` — o₁ = (p_x, p_y, g_x, g_y), what the guide sees (the critic's full state, too);
 * ``"scout"`` — the scout's environmental observation (p_x, p_y, ξ); it never contains g;
-* ``"noise"`` — ε, the two standard normals of *this* step's channel noise. The environment owns the
-  realisation: it exposes it so that the policy's differentiable channel layer
-  (:class:`effcomm.torch_channel.AWGNChannelLayer`) computes m̂ = P(m) + (σ_z/√2)·ε with exactly the
-  noise the environment then applies, and it recomputes m̂ itself from the submitted message.
+* ``"noise"`` — z = (σ_z/√2)·ε, *this* step's channel noise (Re, Im), already scaled by the
+  environment's SNR. The environment owns the channel, σ_z included: it exposes the realisation so that
+  a policy's differentiable channel layer (:class:`effcomm.torch_channel.ChannelLayer`) computes
+  m̂ = P(m) + z with exactly the noise the environment then applies, and it recomputes m̂ itself from
+  the submitted message. A policy therefore holds no σ_z and is right at any SNR.
 
 Action: ``Box(-1, 1, (4,))`` = (Re m, Im m, a_x/k, a_y/k). Out-of-box actions are clipped (Gymnasium
 convention); the message is then projected onto the unit disk, so |m|² ≤ 1 always holds; the scout's
@@ -27,7 +28,7 @@ from gymnasium import spaces
 
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideScoutGame
-from effcomm.envs.streams import ArrayNoise, episode_generator, episode_treasure
+from effcomm.envs.streams import EpisodeNoise, episode_normals, episode_treasure
 
 
 class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
@@ -35,10 +36,16 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     :class:`~effcomm.envs.config.GuideScoutConfig` (``height``, ``width``, ``k``, ``steps_max``,
     ``snr_db``, ``reward_distance``, ``context``)."""
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
-    def __init__(self, config: GuideScoutConfig | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self, config: GuideScoutConfig | None = None, render_mode: str | None = None, **kwargs: Any
+    ) -> None:
         super().__init__()
+        from effcomm.render import check_render_mode
+
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
+        self._renderer: Any = None
         if config is None:
             config = GuideScoutConfig(**kwargs)
         elif kwargs:
@@ -64,7 +71,7 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._game: GuideScoutGame | None = None
         self._stream_seed = 0
         self._episode = 0
-        self._noise: ArrayNoise | None = None
+        self._noise: EpisodeNoise | None = None
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -79,8 +86,8 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             self._episode = int(options["episode"])
         c = self.config
         g = episode_treasure(self._stream_seed, self._episode, c.height, c.width)
-        eps = episode_generator(self._stream_seed, self._episode).standard_normal((c.steps_max, 1, 2))
-        self._noise = ArrayNoise(eps)
+        self._noise = EpisodeNoise(1, c.steps_max)
+        self._noise.load(np.array([0]), episode_normals(self._stream_seed, self._episode, c.steps_max)[None])
         self._episode += 1
         self._game = GuideScoutGame(c, g[None, :], self._noise)
         return self._observation(), {"episode": self._episode - 1}
@@ -89,17 +96,16 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         game, noise = self._game, self._noise
         assert game is not None and noise is not None
         px, py, gx, gy = game.px[0], game.py[0], game.gx[0], game.gy[0]
-        t = min(noise.t, self.config.steps_max - 1)
         return {
             "guide": np.array([px, py, gx, gy], dtype=np.float32),
             "scout": np.array([px, py, float(game.xi[0])], dtype=np.float32),
-            "noise": noise.eps[t, 0].astype(np.float32),
+            "noise": (game.channel.noise_std_per_axis * noise.peek()[0]).astype(np.float32),
         }
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         """Apply the joint action (Re m, Im m, a_x/k, a_y/k); see the module docstring."""
-        if self._game is None or self._game.t >= self.config.steps_max:
-            raise RuntimeError("call reset() before step()")
+        if self._game is None or self._game.t >= self.config.steps_max or self._game.just_finished.any():
+            raise RuntimeError("the episode is over (or was never started): call reset() before step()")
         action = np.asarray(action, dtype=np.float64).reshape(-1)
         if action.shape != (4,):
             raise ValueError(f"action must have 4 entries, got shape {np.shape(action)}")
@@ -115,3 +121,20 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         assert result.reward is not None
         info = {"mhat": complex(mhat[0]), "xi": bool(game.xi[0]), "is_success": terminated}
         return obs, float(result.reward[0]), terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """The current frame as an ``(H, W, 3) uint8`` array (``render_mode="rgb_array"``): the world with
+        the scout's path, the treasure and the ξ window, and this step's message on the complex plane
+        (:mod:`effcomm.render`). The path is made of the states seen at earlier ``render()`` calls, so call
+        it after ``reset()`` and each ``step()`` (``RecordVideo`` does). ``"human"`` is not offered: it
+        would have to draw from inside ``step()``. Without a render mode it warns and returns None."""
+        if self.render_mode is None:
+            gym.logger.warn("render() needs a render mode: make the env with render_mode='rgb_array'")
+            return None
+        if self._game is None:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            from effcomm.render import GameRenderer
+
+            self._renderer = GameRenderer(self.config)
+        return self._renderer.render(self._game, int(self._game.t), title=f"episode {self._episode - 1}")

@@ -102,6 +102,46 @@ class ArrayNoise(NoiseSource):
         return out
 
 
+class EpisodeNoise(NoiseSource):
+    """Per-row noise of whole episodes drawn in advance, each row with its own step counter (the
+    Gymnasium env with one row, the SB3 vector env with one row per sub-env; rows restart independently).
+
+    :param n: number of rows.
+    :param steps_max: steps per episode.
+    """
+
+    def __init__(self, n: int, steps_max: int) -> None:
+        self.eps = np.zeros((n, steps_max, 2))
+        self.t = np.zeros(n, dtype=np.int64)
+        self._rows = np.arange(n)
+
+    def load(self, rows: np.ndarray, eps: np.ndarray) -> None:
+        """Give ``rows`` new episodes' normals and rewind them.
+
+        :param rows: row indices. :param eps: ``(len(rows), steps_max, 2)`` standard normals.
+        """
+        self.eps[rows] = eps
+        self.t[rows] = 0
+
+    def peek(self) -> np.ndarray:
+        """Every row's normals for its next step ``(n, 2)`` (the last step's once an episode is over)."""
+        return self.eps[self._rows, np.minimum(self.t, self.eps.shape[1] - 1)]
+
+    def draw(self, ids: np.ndarray) -> np.ndarray:
+        """:param ids: the rows that transmit (all rows of a game that never drops any)."""
+        out = self.eps[ids, np.minimum(self.t[ids], self.eps.shape[1] - 1)]
+        self.t[ids] += 1
+        return out
+
+
+def episode_normals(seed: int, episode: int, steps_max: int) -> np.ndarray:
+    """The ``(steps_max, 2)`` channel normals of episode ``episode`` played on its own (Gymnasium faces).
+
+    :param seed: stream seed. :param episode: episode index. :param steps_max: steps per episode.
+    """
+    return episode_generator(seed, episode).standard_normal((steps_max, 1, 2))[:, 0]
+
+
 def chunk_streams(seed: int, start: int, stop: int, height: int, width: int) -> tuple[np.ndarray, BlockNoise]:
     """Treasures ``(n, 2)`` and the lazy noise source of episodes ``start … stop-1``.
 

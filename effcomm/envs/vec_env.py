@@ -1,20 +1,23 @@
-"""A fast SB3 ``VecEnv`` of the joint-action guide–scout environment, vectorized in numpy.
+"""A fast SB3 ``VecEnv`` of the joint-action guide–scout environment: a thin adapter over the game.
 
-:class:`GuideScoutVecEnv` steps ``n_envs`` episodes at once with exactly the semantics, observation and
-action spaces of :class:`~effcomm.envs.guide_scout.GuideScoutEnv` (a ``DummyVecEnv`` of Python envs is an
-order of magnitude slower): action ``(Re m, Im m, a_x/k, a_y/k)`` clipped to ``[-1, 1]``, the message
-projected onto the unit disk and sent over the channel with this step's noise ``ε`` (exposed as
-``obs["noise"]``), the scout's step ``k·a`` clipped to ``[-k, k]²`` and its position to the world, the
-reward of Eqs. (9)–(11), termination at ``‖g − p‖∞ ≤ 0.5`` and truncation at ``steps_max``.
+:class:`GuideScoutVecEnv` steps ``n_envs`` episodes at once through one
+:class:`~effcomm.envs.game.GuideScoutGame` whose rows are the sub-envs (a ``DummyVecEnv`` of Python
+envs is an order of magnitude slower). The rules are the game's (:mod:`effcomm.envs.rules`); this module
+only translates: the joint action ``(Re m, Im m, a_x/k, a_y/k)`` is clipped to ``[-1, 1]`` (Gymnasium
+convention), the message goes to :meth:`~effcomm.envs.game.GuideScoutGame.transmit` (which projects it
+onto the unit disk and adds this step's noise), the step ``k·a`` to
+:meth:`~effcomm.envs.game.GuideScoutGame.move`; observations, rewards and ``info`` are those of
+:class:`~effcomm.envs.guide_scout.GuideScoutEnv` (``obs["noise"]`` is this step's scaled noise z).
 
-Finished episodes are reset automatically (SB3 convention): ``infos[i]["terminal_observation"]`` holds the
+Finished episodes are restarted in place (SB3 convention): ``infos[i]["terminal_observation"]`` holds the
 last observation, ``infos[i]["TimeLimit.truncated"]`` marks truncation, ``infos[i]["episode"]`` carries the
-Monitor-style return/length and ``infos[i]["is_success"]`` the arrival flag.
+Monitor-style return/length, besides GuideScoutEnv's keys ``mhat``, ``xi`` and ``is_success``.
 
 Episodes come from :mod:`effcomm.envs.streams`: the vector env plays episodes ``0, 1, 2, …`` of stream
 ``seed + stream_offset``, handing the next episode index to whichever sub-env resets next (in sub-env
-order), so a run is reproducible from its seed. With ``n_envs=1`` and ``stream_offset=0`` it plays the same
-episodes, step for step, as ``GuideScoutEnv`` after ``reset(seed=seed)``.
+order), so a run is reproducible from its seed; :meth:`GuideScoutVecEnv.start_at` continues a stream
+(a resumed training run). With ``n_envs=1`` and ``stream_offset=0`` it plays the same episodes, step for
+step, as ``GuideScoutEnv`` after ``reset(seed=seed)``.
 """
 
 from __future__ import annotations
@@ -27,11 +30,10 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from effcomm.channel import AWGNChannel, project_unit_disk
 from effcomm.envs.config import GuideScoutConfig
-from effcomm.envs.game import shaping_reward
+from effcomm.envs.game import GuideScoutGame
 from effcomm.envs.guide_scout import GuideScoutEnv
-from effcomm.envs.streams import BLOCK, block_generator, draw_treasures, episode_generator
+from effcomm.envs.streams import BLOCK, EpisodeNoise, block_generator, draw_treasures, episode_normals
 
 
 def config_for_env_id(env_id: str, **overrides: Any) -> GuideScoutConfig:
@@ -63,23 +65,18 @@ class GuideScoutVecEnv(VecEnv):
     def __init__(
         self, config: GuideScoutConfig | None = None, n_envs: int = 32, seed: int = 0, stream_offset: int = 0
     ) -> None:
-        if n_envs < 1:
-            raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+        if isinstance(n_envs, bool) or not isinstance(n_envs, int | np.integer) or n_envs < 1:
+            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
         self.config = config if config is not None else GuideScoutConfig()
         self.render_mode = None
         space_env = GuideScoutEnv(self.config)
-        super().__init__(n_envs, space_env.observation_space, space_env.action_space)
+        super().__init__(int(n_envs), space_env.observation_space, space_env.action_space)
         c = self.config
-        self.channel = AWGNChannel(c.snr_db)
+        n = self.num_envs
         self.stream_offset = int(stream_offset)
         self._stream_seed = int(seed) + self.stream_offset
-        self._world = np.array([c.height, c.width], dtype=np.float64)
-        n = n_envs
-        self.g = np.zeros((n, 2))
-        self.p = np.zeros((n, 2))
-        self.xi = np.zeros(n, dtype=bool)
-        self.t = np.zeros(n, dtype=np.int64)
-        self.eps = np.zeros((n, c.steps_max, 2))
+        self.noise = EpisodeNoise(n, c.steps_max)
+        self.game = GuideScoutGame(c, np.zeros((n, 2), dtype=np.int64), self.noise, compute_reward=True)
         self.episode_index = np.zeros(n, dtype=np.int64)
         self.ep_return = np.zeros(n)
         self.ep_start = np.zeros(n)
@@ -88,8 +85,8 @@ class GuideScoutVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
 
     # -- episodes -------------------------------------------------------------------------------
-    def _episode(self, index: int) -> tuple[np.ndarray, np.ndarray]:
-        """Treasure ``(2,)`` and noise normals ``(steps_max, 2)`` of episode ``index`` (as GuideScoutEnv)."""
+    def _treasure(self, index: int) -> np.ndarray:
+        """Episode ``index``'s treasure ``(2,)`` (the evaluator's and GuideScoutEnv's)."""
         c = self.config
         block, j = divmod(index, BLOCK)
         if self._block is None or self._block[0] != block:
@@ -97,43 +94,48 @@ class GuideScoutVecEnv(VecEnv):
                 block,
                 draw_treasures(block_generator(self._stream_seed, block), c.height, c.width),
             )
-        eps = episode_generator(self._stream_seed, index).standard_normal((c.steps_max, 1, 2))
-        return self._block[1][j], eps[:, 0]
+        return self._block[1][j]
 
     def _reset_envs(self, idx: np.ndarray) -> None:
-        now = time.time()
-        for i in idx:
-            g, eps = self._episode(self.next_episode)
-            self.episode_index[i] = self.next_episode
-            self.next_episode += 1
-            self.g[i] = g
-            self.eps[i] = eps
-        self.p[idx] = self.config.start
-        self.t[idx] = 0
+        c = self.config
+        first = self.next_episode
+        episodes = np.arange(first, first + idx.shape[0])
+        self.next_episode += idx.shape[0]
+        self.episode_index[idx] = episodes
+        g = np.stack([self._treasure(int(e)) for e in episodes])
+        self.noise.load(
+            idx, np.stack([episode_normals(self._stream_seed, int(e), c.steps_max) for e in episodes])
+        )
+        self.game.restart(idx, g)
         self.ep_return[idx] = 0.0
-        self.ep_start[idx] = now
-        self.xi[idx] = self._context(idx)
+        self.ep_start[idx] = time.time()
 
-    def _context(self, idx: np.ndarray | slice) -> np.ndarray:
-        if not self.config.context:
-            return np.zeros(self.g[idx].shape[0], dtype=bool)
-        return np.max(np.abs(self.g[idx] - self.p[idx]), axis=1) <= self.config.k / 2.0
+    def start_at(self, episode: int) -> None:
+        """Continue the stream at ``episode`` from the next :meth:`reset` on (a resumed training run).
+
+        :param episode: the next episode index to hand out.
+        """
+        self._resume_at = int(episode)
 
     def _obs(self) -> dict[str, np.ndarray]:
-        n = self.num_envs
-        t = np.minimum(self.t, self.config.steps_max - 1)
-        guide = np.concatenate([self.p, self.g], axis=1).astype(np.float32)
-        scout = np.concatenate([self.p, self.xi[:, None]], axis=1).astype(np.float32)
-        noise = self.eps[np.arange(n), t].astype(np.float32)
+        game = self.game
+        guide = np.stack([game.px, game.py, game.gx, game.gy], axis=1).astype(np.float32)
+        scout = np.stack([game.px, game.py, game.xi.astype(np.float64)], axis=1).astype(np.float32)
+        noise = (game.channel.noise_std_per_axis * self.noise.peek()).astype(np.float32)
         return {"guide": guide, "scout": scout, "noise": noise}
 
     # -- VecEnv API -----------------------------------------------------------------------------
     def reset(self) -> VecEnvObs:
-        """Restart the stream (at the seed given to :meth:`seed`, if any) and start ``n_envs`` episodes."""
+        """Restart the stream (at the seed given to :meth:`seed`, if any, or where :meth:`start_at`
+        says) and start ``n_envs`` episodes."""
         if self._seeds[0] is not None:
             self._stream_seed = int(self._seeds[0]) + self.stream_offset
             self.next_episode = 0
             self._block = None
+        resume = getattr(self, "_resume_at", None)
+        if resume is not None:
+            self.next_episode = resume
+            self._resume_at = None
         self._reset_seeds()
         self._reset_options()
         self._reset_envs(np.arange(self.num_envs))
@@ -152,43 +154,33 @@ class GuideScoutVecEnv(VecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         assert self._actions is not None, "step_async() first"
-        c = self.config
-        n = self.num_envs
+        n, k = self.num_envs, self.config.k
         action = np.asarray(self._actions, dtype=np.float64).reshape(n, 4)
         self._actions = None
         if np.isnan(action).any():
             raise ValueError("action contains NaN")
         action = np.clip(action, -1.0, 1.0)
-        # The channel is applied for fidelity with GuideScoutEnv (m̂ is reported in info).
-        m = project_unit_disk(action[:, 0] + 1j * action[:, 1])
-        eps = self.eps[np.arange(n), self.t]
-        mhat = m + self.channel.noise_std_per_axis * (eps[:, 0] + 1j * eps[:, 1])
-        p_before = self.p
-        p = p_before + np.clip(c.k * action[:, 2:4], -c.k, c.k)
-        np.clip(p, 0.0, self._world, out=p)
-        self.p = p
-        self.t += 1
-        u = self.g - p
-        dist_inf = np.max(np.abs(u), axis=1)
-        terminated = dist_inf <= 0.5
-        truncated = ~terminated & (self.t >= c.steps_max)
-        u_r = u if c.reward_distance == "after" else self.g - p_before
-        reward = shaping_reward(u_r, c.steps_max, terminated)
+        game = self.game
+        mhat = game.transmit(action[:, 0] + 1j * action[:, 1])
+        result = game.move((k * action[:, 2], k * action[:, 3]))
+        assert result.reward is not None
+        reward = result.reward
         self.ep_return += reward
-        self.xi = (dist_inf <= c.k / 2.0) if c.context else np.zeros(n, dtype=bool)
-        done = terminated | truncated
-        infos: list[dict[str, Any]] = [{"mhat": complex(mhat[i])} for i in range(n)]
+        done = result.done
+        infos: list[dict[str, Any]] = [
+            {"mhat": complex(mhat[i]), "xi": bool(game.xi[i]), "is_success": bool(result.terminated[i])}
+            for i in range(n)
+        ]
         if done.any():
             obs = self._obs()
             now = time.time()
             idx = np.flatnonzero(done)
             for i in idx:
                 infos[i]["terminal_observation"] = {key: value[i].copy() for key, value in obs.items()}
-                infos[i]["TimeLimit.truncated"] = bool(truncated[i])
-                infos[i]["is_success"] = bool(terminated[i])
+                infos[i]["TimeLimit.truncated"] = bool(result.truncated[i])
                 infos[i]["episode"] = {
                     "r": float(self.ep_return[i]),
-                    "l": int(self.t[i]),
+                    "l": int(game.steps[i]),
                     "t": round(now - self.ep_start[i], 6),
                 }
             self._reset_envs(idx)
