@@ -107,7 +107,10 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     _add_game_args(p)
     p.add_argument("--seed", type=_nonneg_int, default=0)
     p.add_argument("--episode", type=_nonneg_int, default=0, help="episode index within the seed")
-    p.add_argument("--out", default="results/rollout.png", help="output PNG")
+    p.add_argument(
+        "--out", default=None, help="output PNG (default results/rollout.png unless only --gif is given)"
+    )
+    p.add_argument("--gif", default=None, metavar="FILE", help="also animate the episode as a GIF (FILE)")
 
     p = sub.add_parser("train", help="train R-MADDPG (writes runs/rmaddpg/<EnvId>_<N>/)")
     if with_train:
@@ -175,8 +178,9 @@ def _cmd_curves(args: argparse.Namespace) -> int:
 def _cmd_rollout(args: argparse.Namespace) -> int:
     from effcomm.rollout import rollout
 
-    trace = rollout(args.policy, _config(args), args.seed, args.episode, args.out)
-    print(json.dumps({"png": args.out, "arrived": trace.arrived, "steps": trace.steps}))
+    out = args.out if args.out is not None or args.gif is not None else "results/rollout.png"
+    trace = rollout(args.policy, _config(args), args.seed, args.episode, out, gif=args.gif)
+    print(json.dumps({"png": out, "gif": args.gif, "arrived": trace.arrived, "steps": trace.steps}))
     return 0
 
 

@@ -11,6 +11,7 @@ import numpy as np
 from effcomm.channel import project_unit_disk
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideScoutGame
+from effcomm.envs.streams import BLOCK
 from effcomm.evaluation import run_episodes
 from effcomm.io import atomic_write
 from effcomm.policies import BatchedPolicy, make_policy
@@ -32,30 +33,48 @@ class Trace:
 
 
 def trace_episode(policy: BatchedPolicy, config: GuideScoutConfig, seed: int, episode: int = 0) -> Trace:
-    """Play episode ``episode`` of ``seed`` and record it.
+    """Play episode ``episode`` of ``seed`` and record it: the same episode the evaluator plays.
+
+    The channel noise of an episode depends on its block of :data:`~effcomm.envs.streams.BLOCK`
+    episodes (the block's generator draws for the episodes still running, :mod:`effcomm.envs.streams`),
+    so the whole block is played, as the evaluator does, and the episode is picked from it. This is the
+    evaluator's episode for any run of at least ``(episode // BLOCK + 1) · BLOCK`` episodes (a shorter
+    run cuts its last block short, which changes the noise of that block's episodes).
 
     :param policy: the scheme.
     :param config: game parameters.
     :param seed: run seed.
-    :param episode: episode index (the same episode the evaluator plays).
+    :param episode: episode index (>= 0).
     """
+    if isinstance(episode, bool) or not isinstance(episode, int | np.integer) or episode < 0:
+        raise ValueError(f"episode must be a non-negative integer, got {episode!r}")
+    start = (int(episode) // BLOCK) * BLOCK
+    local = int(episode) - start
     trace: Trace | None = None
+    done = False
 
     def record(game: GuideScoutGame, pol: BatchedPolicy, m: np.ndarray, a: np.ndarray) -> None:
-        nonlocal trace
+        nonlocal trace, done
+        if done:
+            return
+        rows = np.flatnonzero(game.ids == local)
+        if rows.size == 0 or not game.live[rows[0]]:
+            done = True  # the episode ended at an earlier step (its row is finished or dropped)
+            return
+        row = int(rows[0])
         if trace is None:
-            trace = Trace(treasure=np.array([game.gx[0], game.gy[0]]), start=np.asarray(config.start))
-        trace.positions.append(np.array([game.px[0], game.py[0]]))
-        trace.messages.append(complex(project_unit_disk(m[:1])[0]))
-        trace.received.append(complex(game.mhat[0]))
-        trace.xi.append(bool(game.xi[0]))
+            trace = Trace(treasure=np.array([game.gx[row], game.gy[row]]), start=np.asarray(config.start))
+        trace.positions.append(np.array([game.px[row], game.py[row]]))
+        trace.messages.append(complex(project_unit_disk(m[row : row + 1])[0]))
+        trace.received.append(complex(game.mhat[row]))
+        trace.xi.append(bool(game.xi[row]))
         diag = getattr(pol, "diagnostics", None)
-        trace.diagnostics.append({k: v[0] for k, v in diag().items()} if diag else {})
+        trace.diagnostics.append({k: v[row] for k, v in diag().items()} if diag else {})
 
-    outcomes = run_episodes(policy, config, seed, episode, episode + 1, on_step=record)
+    outcomes = run_episodes(policy, config, seed, start, start + BLOCK, on_step=record)
     assert trace is not None
-    trace.arrived = bool(outcomes.arrived[0])
-    trace.steps = int(outcomes.steps[0])
+    trace.arrived = bool(outcomes.arrived[local])
+    trace.steps = int(outcomes.steps[local])
     return trace
 
 
@@ -139,15 +158,47 @@ def plot_trace(trace: Trace, config: GuideScoutConfig, title: str, path: str | P
     return Path(path)
 
 
-def rollout(spec: str, config: GuideScoutConfig, seed: int, episode: int, path: str | Path) -> Trace:
-    """Trace episode ``episode`` of ``seed`` with policy ``spec`` and draw it to ``path``.
+def animate_trace(trace: Trace, config: GuideScoutConfig, title: str, path: str | Path) -> Path:
+    """Write the episode as an animated GIF, one frame per step ``t = 0 … T`` (:mod:`effcomm.render`:
+    the world with the path, the treasure and the ξ window, and each step's message on the complex plane).
+
+    :param trace: recorded episode.
+    :param config: its parameters.
+    :param title: frame title.
+    :param path: output GIF path.
+    """
+    from effcomm.render import FrameRenderer, trace_frames, write_gif
+
+    drawer = FrameRenderer(config)
+    try:
+        images = [drawer.draw(frame) for frame in trace_frames(trace, title)]
+    finally:
+        drawer.close()
+    return write_gif(images, path)
+
+
+def rollout(
+    spec: str,
+    config: GuideScoutConfig,
+    seed: int,
+    episode: int,
+    path: str | Path | None,
+    gif: str | Path | None = None,
+) -> Trace:
+    """Trace episode ``episode`` of ``seed`` with policy ``spec``; draw it to ``path`` (PNG) and/or
+    animate it to ``gif``.
 
     :param spec: policy spec or checkpoint path.
     :param config: game parameters.
     :param seed: run seed.
     :param episode: episode index.
-    :param path: output PNG.
+    :param path: output PNG, or None for no PNG.
+    :param gif: output animated GIF, or None.
     """
     trace = trace_episode(make_policy(spec), config, seed, episode)
-    plot_trace(trace, config, f"{spec}, SNR {config.snr_db:g} dB, seed {seed}, episode {episode}", path)
+    title = f"{spec}, SNR {config.snr_db:g} dB, seed {seed}, episode {episode}"
+    if path is not None:
+        plot_trace(trace, config, title, path)
+    if gif is not None:
+        animate_trace(trace, config, title, gif)
     return trace

@@ -122,7 +122,7 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         info = {"mhat": complex(mhat[0]), "xi": bool(game.xi[0]), "is_success": terminated}
         return obs, float(result.reward[0]), terminated, truncated, info
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
+    def render(self) -> np.ndarray | None:
         """The current frame as an ``(H, W, 3) uint8`` array (``render_mode="rgb_array"``): the world with
         the scout's path, the treasure and the ξ window, and this step's message on the complex plane
         (:mod:`effcomm.render`). The path is made of the states seen at earlier ``render()`` calls, so call
