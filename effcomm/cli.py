@@ -1,4 +1,4 @@
-"""``effcomm`` command line: ``eval``, ``curves``, ``rollout``, ``train``.
+"""``effcomm`` command line: ``eval``, ``curves``, ``rollout``, ``constellations``, ``train``.
 
 Bad input gives one line on stderr (``effcomm: error: …``) and exit code 2, never a traceback.
 """
@@ -112,6 +112,16 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     )
     p.add_argument("--gif", default=None, metavar="FILE", help="also animate the episode as a GIF (FILE)")
 
+    p = sub.add_parser(
+        "constellations", help="what the guide sends vs g − p, split by ξ = 0 / 1 (PNG; played episodes)"
+    )
+    p.add_argument("--policy", required=True, help="hc-mmse, hc-2phase, … (name:key=value) or model.zip")
+    _add_game_args(p)
+    p.add_argument("--episodes", type=_positive_int, default=2000, help="episodes to play (default 2000)")
+    p.add_argument("--seed", type=_nonneg_int, default=0, help="seed (default 0)")
+    p.add_argument("--max-points", type=_positive_int, default=6000, help="messages drawn per panel at most")
+    p.add_argument("--out", default="results/constellations.png", help="output PNG")
+
     p = sub.add_parser("train", help="train R-MADDPG (writes runs/rmaddpg/<EnvId>_<N>/)")
     if with_train:
         try:
@@ -184,6 +194,18 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_constellations(args: argparse.Namespace) -> int:
+    from effcomm.constellations import constellations
+
+    config = _config(args)
+    messages = constellations(
+        args.policy, config, args.out, episodes=args.episodes, seed=args.seed, max_points=args.max_points
+    )
+    summary = {"png": args.out, "policy": args.policy, "snr_db": config.snr_db, "episodes": args.episodes}
+    print(json.dumps({**summary, "seed": args.seed, **messages.summary()}))
+    return 0
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     if getattr(args, "_train_missing", None):
         raise ValueError(f"training is unavailable: {args._train_missing}")
@@ -202,7 +224,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     with_train = not argv or argv[0] in ("train", "-h", "--help")
     parser = build_parser(with_train=with_train)
     args = parser.parse_args(argv)
-    commands = {"eval": _cmd_eval, "curves": _cmd_curves, "rollout": _cmd_rollout, "train": _cmd_train}
+    commands = {
+        "eval": _cmd_eval,
+        "curves": _cmd_curves,
+        "rollout": _cmd_rollout,
+        "constellations": _cmd_constellations,
+        "train": _cmd_train,
+    }
     try:
         return commands[args.command](args)
     except (ValueError, FileNotFoundError) as exc:
