@@ -136,7 +136,7 @@ def plot_constellations(
     angle = np.arctan2(messages.uy, messages.ux)
     dist_norm = LogNorm(vmin=0.5, vmax=max(float(config.height), float(config.width)))
     power = messages.m.real**2 + messages.m.imag**2
-    mappables = [None, None]
+    mappables: list[Any] = [None, None]
     for col, value in enumerate((False, True)):
         idx = np.flatnonzero(messages.xi == value)
         # A random subset in random order, so that no step or episode is drawn on top of the others.
