@@ -107,6 +107,12 @@ class BatchedEvalCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.eval_freq <= 0 or self.n_calls % self.eval_freq != 0:
             return True
+        self.evaluate_and_record()
+        self.logger.dump(self.num_timesteps)
+        return True
+
+    def evaluate_and_record(self) -> dict[str, Any]:
+        """Evaluate now, append the row to ``evaluations.csv`` and keep the best model; returns the row."""
         row = self.evaluate()
         self.last = row
         csv_path = self.log_dir / "evaluations.csv"
@@ -129,5 +135,4 @@ class BatchedEvalCallback(BaseCallback):
                 f"xi reached {row['frac_reached_xi']:.3f}, {row['seconds']:.1f}s",
                 flush=True,
             )
-        self.logger.dump(self.num_timesteps)
-        return True
+        return row

@@ -48,40 +48,46 @@ class RMADDPGBatchedPolicy:
     def __init__(self, policy: RMADDPGPolicy, name: str = "rmaddpg") -> None:
         self.policy = policy
         self.name = name
-        self._b1 = torch.zeros((0, policy.gru_size))
-        self._b2 = torch.zeros((0, policy.gru_size))
+        self.device = policy.device
+        self._b1 = torch.zeros((0, policy.gru_size), device=self.device)
+        self._b2 = torch.zeros((0, policy.gru_size), device=self.device)
         self._k = policy.k
 
     def reset(self, n: int, config: GuideScoutConfig) -> None:
-        """Zero memories for ``n`` episodes. The network keeps the world size and k it was trained with.
+        """Zero memories for ``n`` episodes of ``config``, whose world (H, W, k, context) must be the one
+        the networks were trained for (SNR and steps_max may differ: the game applies the channel).
 
-        :param n: number of episodes. :param config: the game's parameters (its k scales the steps).
+        :param n: number of episodes. :param config: the game's parameters.
+        :raises ValueError: the checkpoint's world differs from the game's.
         """
-        self._b1 = torch.zeros((n, self.policy.gru_size))
-        self._b2 = torch.zeros((n, self.policy.gru_size))
+        from agents.rmaddpg.rmaddpg import check_world
+
+        check_world(self.policy, config, f"checkpoint {self.name}")
+        self._b1 = torch.zeros((n, self.policy.gru_size), device=self.device)
+        self._b2 = torch.zeros((n, self.policy.gru_size), device=self.device)
         self._k = float(config.k)
+
+    def _tensor(self, columns: list[np.ndarray]) -> torch.Tensor:
+        return torch.from_numpy(np.stack(columns, axis=1).astype(np.float32)).to(self.device)
 
     def guide(self, obs: GuideObservation) -> np.ndarray:
         """π_θ1: complex messages ``(n,)`` (|m| ≤ 1) from o₁ = (p, g) and the guide's memory b₁."""
-        x = torch.from_numpy(np.stack([obs.px, obs.py, obs.gx, obs.gy], axis=1).astype(np.float32))
         with torch.no_grad():
-            m, self._b1 = self.policy.guide(x, self._b1)
-        m64 = m.numpy().astype(np.float64)
+            m, self._b1 = self.policy.guide(self._tensor([obs.px, obs.py, obs.gx, obs.gy]), self._b1)
+        m64 = m.cpu().numpy().astype(np.float64)
         return m64[:, 0] + 1j * m64[:, 1]
 
     def scout(self, obs: ScoutObservation) -> np.ndarray:
         """π_θ2: steps ``(n, 2)`` in world units from o₂ = (m̂, p, ξ) and the scout's memory b₂ (never g)."""
-        mhat = np.stack([obs.mhat.real, obs.mhat.imag], axis=1).astype(np.float32)
-        scout_obs = np.stack([obs.px, obs.py, np.asarray(obs.xi, dtype=np.float64)], axis=1)
+        mhat = self._tensor([obs.mhat.real, obs.mhat.imag])
+        scout_obs = self._tensor([obs.px, obs.py, np.asarray(obs.xi, dtype=np.float64)])
         with torch.no_grad():
-            a, self._b2 = self.policy.scout(
-                torch.from_numpy(mhat), torch.from_numpy(scout_obs.astype(np.float32)), self._b2
-            )
-        return self._k * a.numpy().astype(np.float64)
+            a, self._b2 = self.policy.scout(mhat, scout_obs, self._b2)
+        return self._k * a.cpu().numpy().astype(np.float64)
 
     def keep(self, mask: np.ndarray) -> None:
         """Drop the memories of the episodes that ended. :param mask: ``(n,)`` True for the ones kept."""
-        idx = torch.from_numpy(np.flatnonzero(mask))
+        idx = torch.from_numpy(np.flatnonzero(mask)).to(self.device)
         self._b1 = self._b1.index_select(0, idx)
         self._b2 = self._b2.index_select(0, idx)
 

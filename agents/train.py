@@ -28,28 +28,48 @@ import yaml
 
 TRAIN_STREAM_OFFSET = 1_000_000
 EVAL_STREAM_OFFSET = 2_000_000
+#: Stream of the held-out episodes on which a run's final model is evaluated (never the figures' seed 0).
+HELDOUT_STREAM_OFFSET = 3_000_000
+#: Seed offset of the warm start's own episode generator.
+WARM_START_SEED_OFFSET = 4_000_000
 HYPERPARAMS = Path(__file__).with_name("hyperparams") / "rmaddpg.yml"
 DEFAULT_ENV_ID = "effcomm/GuideScout-v0"
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
-#: Keys of the hyperparameter file passed to :class:`~agents.rmaddpg.RMADDPG`.
-ALGO_KEYS = {
-    "learning_rate",
-    "gamma",
-    "tau",
-    "batch_size",
-    "noise_decay",
-    "noise_scale",
-    "noise_min",
-    "buffer_size",
-    "learning_starts",
-    "train_freq",
-    "gradient_steps",
-    "policy_delay",
-    "max_grad_norm",
-    "policy_kwargs",
+#: Arguments of :class:`~agents.rmaddpg.RMADDPG` that are not hyperparameters (the run sets them).
+NOT_HYPERPARAMS = {
+    "self",
+    "policy",
+    "env",
+    "replay_buffer_class",
+    "replay_buffer_kwargs",
+    "stats_window_size",
+    "tensorboard_log",
+    "verbose",
+    "seed",
+    "device",
+    "_init_setup_model",
 }
-#: Keys used by the training script itself.
-RUN_KEYS = {"n_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq"}
+#: Keys used by the training script itself (``warm_start`` holds :class:`WarmStartOptions` fields).
+RUN_KEYS = {
+    "n_timesteps",
+    "n_envs",
+    "eval_freq",
+    "eval_episodes",
+    "checkpoint_freq",
+    "final_eval_episodes",
+    "warm_start",
+}
+
+
+def algo_keys() -> set[str]:
+    """The hyperparameter keys passed to :class:`~agents.rmaddpg.RMADDPG`: its constructor's arguments,
+    read from its signature (so a new option needs no second list)."""
+    import inspect
+
+    from agents.rmaddpg import RMADDPG
+
+    return set(inspect.signature(RMADDPG.__init__).parameters) - NOT_HYPERPARAMS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -73,10 +93,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="override hyperparameters, e.g. noise_decay=3000 learning_rate=lin_1e-3_1e-4",
     )
     parser.add_argument("--hyperparams-file", type=Path, default=HYPERPARAMS, help="zoo-style YAML file")
-    parser.add_argument("--resume", type=Path, default=None, help="continue from this checkpoint (.zip)")
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        help="continue from this checkpoint (.zip): its steps, episodes, schedules and training stream",
+    )
     parser.add_argument("--log-folder", "-f", type=Path, default=Path("runs"), help="root of the run folders")
     parser.add_argument("--run-dir", type=Path, default=None, help="explicit run folder (no numbering)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument("--device", default="cpu", help="torch device: cpu (default), cuda, auto")
     parser.add_argument("--progress", "-P", action="store_true", help="show a progress bar")
     parser.add_argument("--verbose", "-v", type=int, default=1, help="0: quiet, 1: evaluations, 2: SB3 logs")
     return parser
@@ -110,7 +136,7 @@ def load_hyperparams(env_id: str, path: Path, overrides: list[str]) -> dict[str,
         if not sep or not key:
             raise ValueError(f"hyperparameter override must be KEY=VALUE, got {item!r}")
         params[key.strip()] = parse_value(text)
-    unknown = sorted(set(params) - ALGO_KEYS - RUN_KEYS)
+    unknown = sorted(set(params) - algo_keys() - RUN_KEYS)
     if unknown:
         raise ValueError(f"unknown hyperparameter(s): {', '.join(unknown)}")
     for key in ("learning_rate", "noise_decay", "noise_scale", "noise_min", "gamma", "tau"):
@@ -152,11 +178,68 @@ def validate_run(params: dict[str, Any]) -> None:
         value = params.get(key)
         if not isinstance(value, int) or isinstance(value, bool) or value < 1:
             raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
-    for key in ("eval_freq", "checkpoint_freq", "learning_starts"):
+    for key in ("eval_freq", "checkpoint_freq", "learning_starts", "final_eval_episodes"):
         value = params.get(key)
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise ValueError(f"{key} must be an integer >= 0, got {value!r}")
     learning_rate_schedule(params.get("learning_rate"))
+    warm_start_options(params)
+
+
+def warm_start_options(params: dict[str, Any]) -> Any:
+    """The :class:`~agents.rmaddpg.warmstart.WarmStartOptions` of the ``warm_start`` hyperparameter.
+
+    :param params: resolved hyperparameters. :raises ValueError: unknown field or bad value.
+    """
+    from agents.rmaddpg.warmstart import WarmStartOptions
+
+    table = params.get("warm_start") or {}
+    if not isinstance(table, dict):
+        raise ValueError(f"warm_start must be a mapping of WarmStartOptions fields, got {table!r}")
+    try:
+        return WarmStartOptions(**table)
+    except TypeError:
+        known = ", ".join(WarmStartOptions.__dataclass_fields__)
+        raise ValueError(f"unknown warm_start field in {sorted(table)}; known: {known}") from None
+
+
+def relative_path(path: str | Path) -> str:
+    """``path`` relative to the project root when it lies inside it (else as given). :param path: a path."""
+    try:
+        return str(Path(path).resolve().relative_to(PROJECT_ROOT))
+    except ValueError:
+        return str(path)
+
+
+def relative_command(argv: list[str]) -> str:
+    """The command line with the project root stripped from paths (committed configs carry no machine path).
+
+    :param argv: ``sys.argv``.
+    """
+    root = str(PROJECT_ROOT) + "/"
+    words = [Path(argv[0]).name if argv else "effcomm", *argv[1:]]
+    if words[0] in ("train.py", "__main__.py"):
+        words[0] = "python -m agents.train"
+    return " ".join(shlex.quote(w.replace(root, "")) for w in words)
+
+
+def provenance() -> dict[str, Any]:
+    """The commit the run's code came from and whether the tree differed from it (``git``; None outside a
+    checkout)."""
+    import subprocess
+
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(
+                ["git", *args], cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=10, check=True
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout.strip()
+
+    commit = git("rev-parse", "HEAD")
+    status = git("status", "--porcelain", "--untracked-files=no", "--", "effcomm", "agents", "pyproject.toml")
+    return {"commit": commit, "dirty": None if status is None else bool(status)}
 
 
 def env_name(env_id: str) -> str:
@@ -232,36 +315,51 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"threads must be >= 1, got {args.threads}")
     if args.resume is not None:
         load_rmaddpg(args.resume)  # a bad checkpoint is refused before anything is written
-    algo_kwargs = {k: v for k, v in params.items() if k in ALGO_KEYS}
+    keys = algo_keys()
+    algo_kwargs = {k: v for k, v in params.items() if k in keys}
     algo_kwargs["learning_rate"] = learning_rate_schedule(params["learning_rate"])
     algo_kwargs["policy_kwargs"] = dict(algo_kwargs.get("policy_kwargs") or {})
     n_envs = int(params["n_envs"])
+    warm = warm_start_options(params)
 
     torch.set_num_threads(args.threads)
     env = GuideScoutVecEnv(config, n_envs=n_envs, seed=args.seed, stream_offset=TRAIN_STREAM_OFFSET)
     if args.resume is not None:
-        model = RMADDPG.load(args.resume, env=env, device="cpu")
+        model = RMADDPG.load(args.resume, env=env, device=args.device)
         model.set_random_seed(args.seed)
+        # Continue the training stream where the interrupted run was: every finished episode started a
+        # new one, so n_envs + finished episodes have been handed out (the ones running are abandoned).
+        env.start_at(model._episode_num + n_envs)
+        # The replay buffer is not saved with a checkpoint: refill it before updating again.
+        model.learning_starts = model.num_timesteps + int(params["learning_starts"])
     else:
         # Constructing the model validates every hyperparameter before anything is written.
         model = RMADDPG(
-            "MultiInputPolicy", env, seed=args.seed, verbose=max(args.verbose - 1, 0), **algo_kwargs
+            "MultiInputPolicy",
+            env,
+            seed=args.seed,
+            verbose=max(args.verbose - 1, 0),
+            device=args.device,
+            **algo_kwargs,
         )
 
     run_dir = Path(args.run_dir) if args.run_dir is not None else next_run_dir(Path(args.log_folder), env_id)
     run_dir.mkdir(parents=True, exist_ok=True)
     model.tensorboard_log = str(run_dir)
-    record = {
+    record: dict[str, Any] = {
         "algo": "rmaddpg",
         "env_id": env_id,
         "env": config.to_dict(),
         "seed": args.seed,
         "hyperparams": params,
-        "resume": str(args.resume) if args.resume else None,
+        "resume": relative_path(args.resume) if args.resume else None,
         "train_stream_seed": args.seed + TRAIN_STREAM_OFFSET,
         "eval_stream_seed": args.seed + EVAL_STREAM_OFFSET,
-        "command": " ".join(shlex.quote(a) for a in sys.argv),
+        "heldout_stream_seed": args.seed + HELDOUT_STREAM_OFFSET,
+        "command": relative_command(sys.argv),
         "threads": args.threads,
+        "device": str(model.device),
+        **provenance(),
         "versions": {
             "python": sys.version.split()[0],
             "torch": str(torch.__version__),
@@ -295,6 +393,9 @@ def run(args: argparse.Namespace) -> int:
     # --timesteps is the run's total: a resumed run trains what is left (SB3 counts learn() steps as extra).
     remaining = int(params["n_timesteps"]) - (model.num_timesteps if args.resume is not None else 0)
     try:
+        if args.resume is None and warm.updates > 0:
+            record["warm_start"] = run_warm_start(model, config, warm, args, int(params["eval_episodes"]))
+            atomic_write_text(run_dir / "config.yml", yaml.safe_dump(record, sort_keys=False))
         model.learn(
             total_timesteps=max(remaining, 0),
             callback=callbacks,
@@ -314,6 +415,10 @@ def run(args: argparse.Namespace) -> int:
     record["updates_done"] = int(model._n_updates)
     record["episodes_done"] = int(model._episode_num)
     record["best"] = eval_cb.best[0] if eval_cb.best else None
+    if status == 0 and params.get("final_eval_episodes"):
+        record["final_eval"] = final_evaluation(
+            model, config, int(params["final_eval_episodes"]), args, run_dir
+        )
     atomic_write_text(run_dir / "config.yml", yaml.safe_dump(record, sort_keys=False))
     try:
         export_scalars(run_dir)
@@ -322,10 +427,62 @@ def run(args: argparse.Namespace) -> int:
     if args.verbose >= 1:
         print(
             f"{final} after {model.num_timesteps} steps, {model._n_updates} updates, {elapsed:.0f}s; "
-            f"best eval p_fail {record['best']}; run folder {run_dir}",
+            f"best eval p_fail {record['best']}; final model {record.get('final_eval')}; folder {run_dir}",
             flush=True,
         )
     return status
+
+
+def run_warm_start(model: Any, config: Any, options: Any, args: argparse.Namespace, n_eval: int) -> dict:
+    """Warm-start the actors (:mod:`agents.rmaddpg.warmstart`) and evaluate them once on the in-training
+    evaluation set (stream ``seed + EVAL_STREAM_OFFSET``).
+
+    :param model: the new model. :param config: the game. :param options: the warm start's options.
+    :param args: the run's options. :param n_eval: evaluation episodes.
+    """
+    from agents.loading import RMADDPGBatchedPolicy, play_episodes
+    from agents.rmaddpg.warmstart import warm_start
+
+    def log(update: int, summary: dict[str, float]) -> None:
+        if args.verbose >= 1:
+            print(f"warm start {update}/{options.updates}: {summary}", flush=True)
+
+    summary = warm_start(model.policy, config, options, seed=args.seed + WARM_START_SEED_OFFSET, log=log)
+    result = play_episodes(RMADDPGBatchedPolicy(model.policy), config, n_eval, args.seed + EVAL_STREAM_OFFSET)
+    summary.update(eval_episodes=n_eval, eval_p_fail=result.p_fail)
+    if args.verbose >= 1:
+        print(f"warm start done: {summary}", flush=True)
+    return summary
+
+
+def final_evaluation(model: Any, config: Any, episodes: int, args: argparse.Namespace, run_dir: Path) -> dict:
+    """The final model on ``episodes`` held-out episodes (stream ``seed + HELDOUT_STREAM_OFFSET``, never the
+    figures' seed 0), written to ``final_eval.json``.
+
+    :param model: the trained model. :param config: the game. :param episodes: how many.
+    :param args: the run's options. :param run_dir: the run folder.
+    """
+    import json
+
+    from agents.loading import RMADDPGBatchedPolicy
+    from effcomm.evaluation import failure_probability
+    from effcomm.io import atomic_write_text
+
+    model.policy.set_training_mode(False)
+    result = failure_probability(
+        RMADDPGBatchedPolicy(model.policy, name="rmaddpg:final_model.zip"),
+        config,
+        episodes,
+        args.seed + HELDOUT_STREAM_OFFSET,
+    )
+    out = result.to_dict()
+    atomic_write_text(run_dir / "final_eval.json", json.dumps(out, indent=2) + "\n")
+    return {
+        "episodes": out["episodes"],
+        "failures": out["failures"],
+        "p_fail": out["p_fail"],
+        "ci95": out["ci95"],
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

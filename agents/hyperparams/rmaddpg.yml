@@ -17,12 +17,17 @@ default:
   gradient_steps: 2           # updates per vector step
   policy_delay: 1
   max_grad_norm: null
+  actor_start: 0              # critic-only updates before the actors' first update
+  target_policy_noise: 0.0    # TD3 target-policy smoothing (std); 0 in the paper
+  target_noise_clip: 0.5
   policy_kwargs:
     net_arch: [64, 64]        # Table I: [64, 64, 64 (GRU cell)]
     gru_size: 64
   eval_freq: 32_000           # env steps between evaluations of p_fail
   eval_episodes: 5_000        # fixed evaluation set (its own stream, not the final evaluation's)
   checkpoint_freq: 320_000    # env steps between checkpoints
+  final_eval_episodes: 100_000  # the final model on held-out episodes (stream seed + 3e6): final_eval.json
+  warm_start: {updates: 0}    # agents.rmaddpg.warmstart.WarmStartOptions; 0 updates: no warm start
 
 effcomm/GuideScout-v0: {}
 
@@ -36,3 +41,4 @@ effcomm/GuideScoutSmall-v0:
   eval_freq: 6_400
   eval_episodes: 4_096
   checkpoint_freq: 32_000
+  final_eval_episodes: 4_096

@@ -104,11 +104,14 @@ class RMADDPGPolicy(BasePolicy):
     :param k: the scout's maximum step (for the displacement features); default ``max(H, W)/16``.
     :param snr_db: ignored (checkpoints written before the environment owned the channel store it).
     :param context: whether the scout receives ξ (False: the no-context ablation).
+    :param critic_mhat: also feed the critic the received symbol m̂ (Eq. 12's o₂ includes it; False:
+        the critic sees the state and both actions only).
     :param net_arch: feed-forward widths before each GRU cell (Table I: ``[64, 64]``).
     :param gru_size: GRU cell width (Table I: 64).
     :param negative_slope: leaky-ReLU slope.
     :param optimizer_class: optimizer for actors and critic.
-    :param optimizer_kwargs: its keyword arguments.
+    :param optimizer_kwargs: its keyword arguments (default for Adam: ``{"fused": True}``, one fused
+        kernel per step instead of a loop over the parameter tensors; same maths).
     :param normalize_images: unused (SB3 signature).
     """
 
@@ -124,6 +127,7 @@ class RMADDPGPolicy(BasePolicy):
         k: float | None = None,
         snr_db: float | None = None,
         context: bool = True,
+        critic_mhat: bool = False,
         net_arch: list[int] | tuple[int, ...] = (64, 64),
         gru_size: int = 64,
         negative_slope: float = 0.01,
@@ -135,7 +139,11 @@ class RMADDPGPolicy(BasePolicy):
             observation_space,
             action_space,
             optimizer_class=optimizer_class,
-            optimizer_kwargs=optimizer_kwargs,
+            optimizer_kwargs=(
+                {"fused": True}
+                if optimizer_kwargs is None and optimizer_class is torch.optim.Adam
+                else optimizer_kwargs
+            ),
             squash_output=True,
             normalize_images=normalize_images,
         )
@@ -146,6 +154,7 @@ class RMADDPGPolicy(BasePolicy):
         self.width = float(width if width is not None else high[1])
         self.k = float(k if k is not None else max(self.height, self.width) / 16.0)
         self.context = bool(context)
+        self.critic_mhat = bool(critic_mhat)
         self.net_arch = tuple(int(w) for w in net_arch)
         self.gru_size = int(gru_size)
         self.negative_slope = float(negative_slope)
@@ -154,7 +163,8 @@ class RMADDPGPolicy(BasePolicy):
         def net(in_dim: int, out_dim: int, squash: bool) -> RecurrentNet:
             return RecurrentNet(in_dim, out_dim, self.net_arch, self.gru_size, squash, self.negative_slope)
 
-        guide_in, scout_in, critic_in = 8, 4 + int(self.context), 9 + 4
+        guide_in, scout_in = 8, 4 + int(self.context)
+        critic_in = 8 + 1 + action_space.shape[0] + (2 if self.critic_mhat else 0)
         self.guide_net = net(guide_in, 2, True)
         self.scout_net = net(scout_in, 2, True)
         self.critic_net = net(critic_in, 1, False)
@@ -191,6 +201,7 @@ class RMADDPGPolicy(BasePolicy):
             width=self.width,
             k=self.k,
             context=self.context,
+            critic_mhat=self.critic_mhat,
             net_arch=list(self.net_arch),
             gru_size=self.gru_size,
             negative_slope=self.negative_slope,
@@ -245,19 +256,23 @@ class RMADDPGPolicy(BasePolicy):
 
     def critic(
         self,
-        guide_obs: torch.Tensor,
-        scout_obs: torch.Tensor,
+        obs: dict[str, torch.Tensor],
         action: torch.Tensor,
         h: torch.Tensor,
         target: bool = False,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Q_φ(s, m, a, h) (Eq. 12): ``(n,)`` values and the new critic memory h.
 
-        :param guide_obs: ``(n, 4)`` full state (p, g). :param scout_obs: ``(n, 3)`` (p, ξ).
+        The input is the full state (p, g and the displacement features, ξ), both agents' actions and,
+        with ``critic_mhat``, the received symbol m̂ = P(m) + z that Eq. (12)'s o₂ contains.
+
+        :param obs: ``guide`` ``(n, 4)`` = (p, g), ``scout`` ``(n, 3)`` = (p, ξ), ``noise`` ``(n, 2)`` = z.
         :param action: ``(n, 4)`` = (m, a/k). :param h: ``(n, gru)``. :param target: use φ⁻.
         """
-        x = torch.cat((self.state_features(guide_obs), scout_obs[:, 2:3], action), dim=1)
-        q, h_new = (self.critic_target if target else self.critic_net)(x, h)
+        parts = [self.state_features(obs["guide"]), obs["scout"][:, 2:3], action]
+        if self.critic_mhat:
+            parts.append(self.channel(action[:, 0:2], obs["noise"]))
+        q, h_new = (self.critic_target if target else self.critic_net)(torch.cat(parts, dim=1), h)
         return q.squeeze(1), h_new
 
     def joint_actor(
@@ -268,27 +283,38 @@ class RMADDPGPolicy(BasePolicy):
         target: bool = False,
         sigma: float = 0.0,
         generator: np.random.Generator | None = None,
+        smoothing: tuple[float, float] = (0.0, 0.5),
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Guide → channel (with the env's ε) → scout; returns the joint action ``(n, 4)``, b₁', b₂'.
+        """Guide → channel (with the env's noise z) → scout; returns the joint action ``(n, 4)``, b₁', b₂'.
 
         With ``sigma > 0`` the exploration noise of Eq. (14), ``w ~ N(0, σ²)``, is added to both agents'
         actions *before* the scout observes the message (so m̂ is what the env will deliver): the noisy
         message is clipped to the action box and projected onto the unit disk as the env does, and the
-        noisy step is clipped to ``[−1, 1]``.
+        noisy step is clipped to ``[−1, 1]``. ``smoothing = (std, clip)`` with ``std > 0`` adds TD3's
+        target-policy smoothing noise ``clip(N(0, std²), ±clip)`` the same way (torch's generator).
 
         :param obs: tensors ``guide`` ``(n, 4)``, ``scout`` ``(n, 3)``, ``noise`` ``(n, 2)``.
         :param b1: guide memory. :param b2: scout memory. :param target: use the target actors.
         :param sigma: exploration noise standard deviation. :param generator: numpy RNG for the noise.
+        :param smoothing: target-policy smoothing ``(std, clip)``.
         """
         m, b1_new = self.guide(obs["guide"], b1, target)
+        w: torch.Tensor | None = None
         if sigma > 0.0:
             assert generator is not None, "exploration noise needs a generator"
-            w = torch.from_numpy(generator.standard_normal((m.shape[0], 4)).astype(np.float32)).to(m.device)
-            m = project_disk(torch.clamp(m + sigma * w[:, 0:2], -1.0, 1.0))
+            w = sigma * torch.from_numpy(generator.standard_normal((m.shape[0], 4)).astype(np.float32)).to(
+                m.device
+            )
+        elif smoothing[0] > 0.0:
+            w = torch.clamp(
+                smoothing[0] * torch.randn((m.shape[0], 4), device=m.device), -smoothing[1], smoothing[1]
+            )
+        if w is not None:
+            m = project_disk(torch.clamp(m + w[:, 0:2], -1.0, 1.0))
         mhat = self.channel(m, obs["noise"])
         a, b2_new = self.scout(mhat, obs["scout"], b2, target)
-        if sigma > 0.0:
-            a = torch.clamp(a + sigma * w[:, 2:4], -1.0, 1.0)
+        if w is not None:
+            a = torch.clamp(a + w[:, 2:4], -1.0, 1.0)
         return torch.cat((m, a), dim=1), b1_new, b2_new
 
     def initial_hidden(self, n: int) -> Hidden:

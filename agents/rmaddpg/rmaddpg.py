@@ -32,7 +32,7 @@ from stable_baselines3.common.utils import should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
-from agents.rmaddpg.buffers import RecurrentReplayBuffer
+from agents.rmaddpg.buffers import RecurrentReplayBuffer, RecurrentReplaySamples
 from agents.rmaddpg.policies import Hidden, RMADDPGPolicy, noise_sigma
 
 SelfRMADDPG = TypeVar("SelfRMADDPG", bound="RMADDPG")
@@ -85,6 +85,11 @@ class RMADDPG(OffPolicyAlgorithm):
     :param noise_min: floor on the noise standard deviation (0: the paper).
     :param policy_delay: update the actors every ``policy_delay`` critic updates (1: the paper).
     :param max_grad_norm: clip gradient norms (None: the paper, no clipping).
+    :param actor_start: critic-only updates before the actors are first updated (0: the paper; a warm
+        started run lets its new critic learn the pre-trained actors' values first).
+    :param target_policy_noise: std of TD3's target-policy smoothing noise added to the target actors'
+        message and step in Eq. (12)'s target (0: the paper).
+    :param target_noise_clip: TD3's clip of that noise.
     :param replay_buffer_class: defaults to :class:`~agents.rmaddpg.buffers.RecurrentReplayBuffer`.
     :param replay_buffer_kwargs: its keyword arguments (``hidden_size`` is filled from the policy).
     :param policy_kwargs: keyword arguments of the policy.
@@ -121,6 +126,9 @@ class RMADDPG(OffPolicyAlgorithm):
         noise_min: float = 0.0,
         policy_delay: int = 1,
         max_grad_norm: float | None = None,
+        actor_start: int = 0,
+        target_policy_noise: float = 0.0,
+        target_noise_clip: float = 0.5,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -160,6 +168,9 @@ class RMADDPG(OffPolicyAlgorithm):
         self.noise_min = noise_min
         self.policy_delay = policy_delay
         self.max_grad_norm = max_grad_norm
+        self.actor_start = actor_start
+        self.target_policy_noise = target_policy_noise
+        self.target_noise_clip = target_noise_clip
         self._noise_rng: np.random.Generator | None = None
         self._hidden: Hidden | None = None
         self._last_sigma = float("nan")
@@ -183,6 +194,12 @@ class RMADDPG(OffPolicyAlgorithm):
         _check(self.noise_scale >= 0, f"noise_scale must be >= 0, got {self.noise_scale!r}")
         _check(self.noise_min >= 0, f"noise_min must be >= 0, got {self.noise_min!r}")
         _check(int(self.policy_delay) >= 1, f"policy_delay must be >= 1, got {self.policy_delay!r}")
+        _check(int(self.actor_start) >= 0, f"actor_start must be >= 0, got {self.actor_start!r}")
+        _check(
+            self.target_policy_noise >= 0,
+            f"target_policy_noise must be >= 0, got {self.target_policy_noise!r}",
+        )
+        _check(self.target_noise_clip > 0, f"target_noise_clip must be > 0, got {self.target_noise_clip!r}")
         _check(
             self.max_grad_norm is None or self.max_grad_norm > 0,
             f"max_grad_norm must be > 0 or None, got {self.max_grad_norm!r}",
@@ -282,7 +299,7 @@ class RMADDPG(OffPolicyAlgorithm):
                 action, b1, b2 = policy.joint_actor(
                     obs, hid.b1, hid.b2, sigma=sigma, generator=self._noise_rng
                 )
-                _, h = policy.critic(obs["guide"], obs["scout"], action, hid.h)
+                _, h = policy.critic(obs, action, hid.h)
             actions = action.cpu().numpy()
             new_obs, rewards, dones, infos = env.step(actions)
             self.num_timesteps += env.num_envs
@@ -327,6 +344,9 @@ class RMADDPG(OffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 1024) -> None:
         """``gradient_steps`` critic (Eq. 12) and actor (Eq. 13) updates with soft target updates.
 
+        The actors (and, as in TD3, the targets) are updated every ``policy_delay`` critic updates once
+        ``actor_start`` critic updates are done.
+
         :param gradient_steps: number of mini-batch updates.
         :param batch_size: mini-batch size.
         """
@@ -338,14 +358,7 @@ class RMADDPG(OffPolicyAlgorithm):
             self._n_updates += 1
             d = self.replay_buffer.sample(batch_size)
             b1, b2, h = d.hidden.unbind(1)
-            nb1, nb2, nh = d.next_hidden.unbind(1)
-            with torch.no_grad():
-                next_obs = {"guide": d.next_guide_obs, "scout": d.next_scout_obs, "noise": d.next_noise}
-                next_action, _, _ = policy.joint_actor(next_obs, nb1, nb2, target=True)
-                q_next, _ = policy.critic(d.next_guide_obs, d.next_scout_obs, next_action, nh, target=True)
-                y = d.rewards + self.gamma * (1.0 - d.dones) * q_next
-            q, _ = policy.critic(d.guide_obs, d.scout_obs, d.actions, h)
-            critic_loss = F.mse_loss(q, y)
+            q, critic_loss = self.critic_loss(d, h)
             self.critic_optimizer.zero_grad(set_to_none=True)
             critic_loss.backward()
             if self.max_grad_norm is not None:
@@ -354,7 +367,7 @@ class RMADDPG(OffPolicyAlgorithm):
             critic_losses.append(critic_loss.detach())
             q_values.append(q.detach().mean())
 
-            if self._n_updates % self.policy_delay == 0:
+            if self._n_updates > self.actor_start and self._n_updates % self.policy_delay == 0:
                 obs = {"guide": d.guide_obs, "scout": d.scout_obs, "noise": d.noise}
                 actor_loss = self.actor_loss(obs, b1, b2, h)
                 self.actor_optimizer.zero_grad(set_to_none=True)
@@ -374,6 +387,29 @@ class RMADDPG(OffPolicyAlgorithm):
         self.logger.record("train/exploration_sigma", self._last_sigma)
         self.logger.record("train/episodes", self._episode_num)
 
+    def critic_target(self, d: RecurrentReplaySamples) -> torch.Tensor:
+        """Eq. (12)'s target ``y = r + γ(1 − done)·Q_φ⁻(s', m̄', ā', h')`` with the target actors (and TD3's
+        smoothing noise when ``target_policy_noise > 0``). :param d: the mini-batch."""
+        nb1, nb2, nh = d.next_hidden.unbind(1)
+        policy = self.policy
+        with torch.no_grad():
+            next_obs = {"guide": d.next_guide_obs, "scout": d.next_scout_obs, "noise": d.next_noise}
+            next_action, _, _ = policy.joint_actor(
+                next_obs, nb1, nb2, target=True, smoothing=(self.target_policy_noise, self.target_noise_clip)
+            )
+            q_next, _ = policy.critic(next_obs, next_action, nh, target=True)
+            return d.rewards + self.gamma * (1.0 - d.dones) * q_next
+
+    def critic_loss(self, d: RecurrentReplaySamples, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(Q_φ(s, m, a, h), (Q_φ − y)²)`` of Eq. (12) on the stored actions.
+
+        :param d: the mini-batch. :param h: the stored critic memories.
+        """
+        y = self.critic_target(d)
+        obs = {"guide": d.guide_obs, "scout": d.scout_obs, "noise": d.noise}
+        q, _ = self.policy.critic(obs, d.actions, h)
+        return q, F.mse_loss(q, y)
+
     def actor_loss(
         self,
         obs: dict[str, torch.Tensor],
@@ -392,7 +428,7 @@ class RMADDPG(OffPolicyAlgorithm):
         action, _, _ = self.policy.joint_actor(obs, b1, b2)
         if detach_message:
             action = torch.cat((action[:, 0:2].detach(), action[:, 2:4]), dim=1)
-        q, _ = self.policy.critic(obs["guide"], obs["scout"], action, h)
+        q, _ = self.policy.critic(obs, action, h)
         return -q.mean()
 
     def learn(

@@ -1,0 +1,194 @@
+"""Warm start of the R-MADDPG actors by back-propagation through the unrolled game.
+
+The paper trains the guide and the scout with the critic's gradient (Eqs. 12–13), which reaches the
+guide through the scout and the differentiable channel. The same differentiable channel makes a second,
+model-based route possible: unroll whole episodes of the game in torch — guide → channel → scout → move,
+with the environment's own rules (:mod:`effcomm.envs.rules` with ``xp=torch``) — and follow the gradient
+of the episode's return itself, from the end of the episode back to its first message (back-propagation
+through time over ``steps_max`` steps). The return is the environment's (Eqs. 9–11): the distance term is
+differentiable in the positions; the arrival bonus and the termination are not, so an episode simply
+stops contributing after it arrives (a constant mask).
+
+This is a *warm start* in the issue's sense, not the paper's algorithm: ``effcomm train --warm-start N``
+runs N such updates of the actors before R-MADDPG's own training begins (whose critic then learns with
+the actors frozen for ``actor_start`` updates, see :class:`~agents.rmaddpg.RMADDPG`). Episodes are drawn
+from their own torch generator (seeded from the run seed), never from the evaluation streams.
+
+Shapes: ``B`` episodes, ``T = steps_max`` steps, memories ``(B, gru_size)``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+from agents.rmaddpg.policies import RMADDPGPolicy
+from effcomm.channel import AWGNChannel
+from effcomm.envs import rules
+from effcomm.envs.config import GuideScoutConfig
+
+
+@dataclass(frozen=True)
+class WarmStartOptions:
+    """Settings of :func:`warm_start`.
+
+    :param updates: gradient steps (0: no warm start).
+    :param batch_size: episodes per gradient step.
+    :param learning_rate: Adam step size of both actors.
+    :param max_grad_norm: gradient-norm clipping (back-propagation through 45 steps can spike).
+    :param final_learning_rate: the step size decays linearly to this over the updates.
+    """
+
+    updates: int = 0
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    final_learning_rate: float = 1e-4
+    max_grad_norm: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("updates", "batch_size"):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int)
+                or value < (0 if name == "updates" else 1)
+            ):
+                raise ValueError(
+                    f"warm start {name} must be an integer >= {0 if name == 'updates' else 1}, got {value!r}"
+                )
+        for name in ("learning_rate", "max_grad_norm"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"warm start {name} must be > 0, got {value!r}")
+        if not (
+            math.isfinite(self.final_learning_rate) and 0 <= self.final_learning_rate <= self.learning_rate
+        ):
+            raise ValueError("warm start final_learning_rate must be within [0, learning_rate]")
+
+
+def sample_episodes(
+    config: GuideScoutConfig, n: int, generator: torch.Generator, device: torch.device
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Treasures ``(n, 2)`` uniform on the integer grid and the channel's noise ``(T, n, 2)`` already scaled
+    by σ_z/√2.
+
+    :param config: the game. :param n: episodes. :param generator: torch generator (CPU).
+    :param device: where the tensors go.
+    """
+    g = torch.stack(
+        (
+            torch.randint(0, config.height + 1, (n,), generator=generator),
+            torch.randint(0, config.width + 1, (n,), generator=generator),
+        ),
+        dim=1,
+    ).to(torch.float32)
+    sd = AWGNChannel(config.snr_db).noise_std_per_axis
+    z = sd * torch.randn((config.steps_max, n, 2), generator=generator)
+    return g.to(device), z.to(device)
+
+
+def unrolled_return(
+    policy: RMADDPGPolicy, config: GuideScoutConfig, g: torch.Tensor, z: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Play whole episodes of the game in torch and return each episode's return (Eqs. 9–11) and arrival.
+
+    Each step is the game's: o₁ = (p, g) → m = π_θ1(o₁, b₁) → m̂ = P(m) + z → a = π_θ2(m̂, p, ξ, b₂) →
+    p' = clip(p + clip(k·a, −k, k), world) (:func:`effcomm.envs.rules.move`), the reward of the step from
+    :func:`effcomm.envs.rules.shaping_reward`, ξ and the arrival test from the same module. Episodes that
+    arrived stop contributing (as the environment ends them).
+
+    :param policy: the actors (the critic is not used).
+    :param config: the game.
+    :param g: treasures ``(B, 2)``.
+    :param z: scaled channel noise ``(T, B, 2)``.
+    :return: returns ``(B,)`` (differentiable) and arrival flags ``(B,)``.
+    """
+    n, device = g.shape[0], g.device
+    k = float(config.k)
+    px = torch.full((n,), config.start[0], device=device)
+    py = torch.full((n,), config.start[1], device=device)
+    hid = policy.initial_hidden(n)
+    b1, b2 = hid.b1, hid.b2
+    live = torch.ones(n, device=device)
+    total = torch.zeros(n, device=device)
+    xi = rules.context_bit(rules.linf(g[:, 0] - px, g[:, 1] - py, xp=torch), k, config.context)
+    for t in range(config.steps_max):
+        p = torch.stack((px, py), dim=1)
+        m, b1 = policy.guide(torch.cat((p, g), dim=1), b1)
+        mhat = policy.channel(m, z[t])
+        a, b2 = policy.scout(mhat, torch.cat((p, xi.to(p.dtype).unsqueeze(1)), dim=1), b2)
+        px_new = rules.move(px, k * a[:, 0], k, float(config.height), xp=torch)
+        py_new = rules.move(py, k * a[:, 1], k, float(config.width), xp=torch)
+        if config.reward_distance == "after":
+            ux, uy = g[:, 0] - px_new, g[:, 1] - py_new
+        else:
+            ux, uy = g[:, 0] - px, g[:, 1] - py
+        dist_inf = rules.linf(g[:, 0] - px_new, g[:, 1] - py_new, xp=torch)
+        terminated = rules.arrived(dist_inf)
+        total = total + live * rules.shaping_reward(ux, uy, config.steps_max, terminated, xp=torch)
+        live = live * (~terminated).to(live.dtype)
+        xi = rules.context_bit(dist_inf.detach(), k, config.context)
+        px, py = px_new, py_new
+    return total, live == 0
+
+
+def warm_start(
+    policy: RMADDPGPolicy,
+    config: GuideScoutConfig,
+    options: WarmStartOptions,
+    seed: int,
+    log: Callable[[int, dict[str, float]], None] | None = None,
+    log_every: int = 50,
+) -> dict[str, Any]:
+    """Train the guide and scout of ``policy`` by gradient ascent on the unrolled game's return.
+
+    The actors' online weights are updated with their own Adam optimizer (the policy's optimizers and
+    the critic are left alone) and copied into the target actors at the end.
+
+    :param policy: the R-MADDPG policy (modified in place).
+    :param config: the game (its SNR sets the emulated channel's noise).
+    :param options: see :class:`WarmStartOptions`.
+    :param seed: seed of the warm start's own episode generator.
+    :param log: called as ``log(update, {"return": …, "p_fail": …})`` every ``log_every`` updates.
+    :param log_every: updates between calls of ``log``.
+    :return: a summary (updates, seconds, last batch's mean return and failure rate).
+    """
+    generator = torch.Generator().manual_seed(int(seed))
+    params = [*policy.guide_net.parameters(), *policy.scout_net.parameters()]
+    optimizer = torch.optim.Adam(params, lr=options.learning_rate)
+    start = time.perf_counter()
+    policy.set_training_mode(True)
+    summary: dict[str, Any] = {"updates": 0}
+    for update in range(options.updates):
+        frac = update / max(options.updates - 1, 1)
+        lr = options.learning_rate + frac * (options.final_learning_rate - options.learning_rate)
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        g, z = sample_episodes(config, options.batch_size, generator, policy.device)
+        returns, arrived = unrolled_return(policy, config, g, z)
+        loss = -returns.mean()
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, options.max_grad_norm)
+        optimizer.step()
+        summary = {
+            "updates": update + 1,
+            "return": float(returns.detach().mean()),
+            "p_fail_batch": float(1.0 - arrived.float().mean()),
+            "seconds": round(time.perf_counter() - start, 1),
+        }
+        if log is not None and ((update + 1) % log_every == 0 or update + 1 == options.updates):
+            log(update + 1, summary)
+    with torch.no_grad():
+        for online, target in (
+            (policy.guide_net, policy.guide_target),
+            (policy.scout_net, policy.scout_target),
+        ):
+            target.load_state_dict(online.state_dict())
+    policy.set_training_mode(False)
+    return summary
