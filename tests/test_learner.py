@@ -1,0 +1,187 @@
+"""The learner's contracts with its environment: the env owns the channel (one checkpoint is right at any
+SNR, through SB3's own loops too), one implementation of the game behind every face, the warm start's
+gradient path, devices, world checks and resumed training streams."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.evaluation import evaluate_policy
+
+from agents.loading import RMADDPGBatchedPolicy, load_rmaddpg
+from agents.rmaddpg import RMADDPG
+from agents.rmaddpg.warmstart import WarmStartOptions, sample_episodes, unrolled_return, warm_start
+from effcomm.envs import GuideScoutConfig, GuideScoutEnv
+from effcomm.envs.vec_env import GuideScoutVecEnv
+from effcomm.evaluation import failure_probability
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = GuideScoutConfig(height=32, width=32, k=4.0, steps_max=20, snr_db=10.0)
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+def zoo_model_0db() -> Path:
+    """The first model of the zoo index trained at 0 dB / 45 steps with context."""
+    import csv
+
+    with (ROOT / "runs" / "zoo" / "index.csv").open() as handle:
+        for row in csv.DictReader(handle):
+            if float(row["snr_db"]) == 0.0 and int(row["steps_max"]) == 45 and row["context"] == "true":
+                return ROOT / row["path"]
+    raise AssertionError("no 0 dB / 45 model in runs/zoo/index.csv")
+
+
+def binomial_close(f1: int, n1: int, f2: int, n2: int, z: float = 4.5) -> None:
+    p = (f1 + f2) / (n1 + n2)
+    sd = math.sqrt(max(p * (1 - p), 1.0 / (n1 + n2)) * (1 / n1 + 1 / n2))
+    assert abs(f1 / n1 - f2 / n2) <= z * sd, (f1, n1, f2, n2)
+
+
+def predict_loop_failures(model: RMADDPG, config: GuideScoutConfig, episodes: int, n_envs: int) -> int:
+    """SB3's canonical recurrent loop (``predict`` with ``state`` and ``episode_start``) on a vector env."""
+    env = GuideScoutVecEnv(config, n_envs=n_envs, seed=5)
+    obs = env.reset()
+    state, start = None, np.ones(n_envs, dtype=bool)
+    done_episodes, failures = 0, 0
+    while done_episodes < episodes:
+        action, state = model.predict(obs, state=state, episode_start=start, deterministic=True)
+        obs, _, start, infos = env.step(action)
+        for i in np.flatnonzero(start):
+            done_episodes += 1
+            failures += int(not infos[i]["is_success"])
+    return failures
+
+
+@pytest.mark.parametrize("snr_db", [-30.0, -10.0, 0.0, 5.0])
+def test_one_checkpoint_is_right_at_any_snr_through_sb3_loops(snr_db: float) -> None:
+    path = zoo_model_0db()
+    config = GuideScoutConfig(snr_db=snr_db)
+    n = 768
+    model = RMADDPG.load(path, env=GuideScoutVecEnv(config, n_envs=256, seed=5))
+    truth = failure_probability(str(path), config, n, seed=17)
+    loop = predict_loop_failures(model, config, n, 256)
+    binomial_close(loop, n, truth.failures, n)
+    rewards, lengths = evaluate_policy(
+        model, model.get_env(), n_eval_episodes=n, deterministic=True, return_episode_rewards=True
+    )
+    # An episode that arrived ends before steps_max (the arrival step itself counts).
+    failures = sum(int(length >= config.steps_max and reward < 5.0) for reward, length in zip(rewards, lengths))
+    binomial_close(failures, n, truth.failures, n)
+    if snr_db == -30.0:
+        assert truth.p_fail > 0.9 and loop / n > 0.9  # was 0.4 % through predict before the env owned σ
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        SMALL,
+        GuideScoutConfig(height=48, width=20, k=3.0, steps_max=15, snr_db=0.0),
+        GuideScoutConfig(height=32, width=32, k=4.0, steps_max=12, snr_db=5.0, reward_distance="before"),
+        GuideScoutConfig(height=16, width=40, k=6.0, steps_max=10, snr_db=-3.0, context=False),
+    ],
+)
+def test_vector_env_and_gymnasium_env_play_identical_episodes(config: GuideScoutConfig) -> None:
+    env = GuideScoutEnv(config)
+    venv = GuideScoutVecEnv(config, n_envs=1, seed=9)
+    obs, _ = env.reset(seed=9)
+    vobs = venv.reset()
+    rng = np.random.default_rng(1)
+    ended = 0
+    for _ in range(250):
+        for key in obs:
+            np.testing.assert_array_equal(obs[key], vobs[key][0])
+        # Steps aimed at the treasure (plus noise) so that episodes also end by arriving.
+        d = (obs["guide"][2:4] - obs["guide"][0:2]) / config.k
+        action = np.concatenate([rng.uniform(-1.2, 1.2, 2), d + rng.normal(0, 0.3, 2)]).astype(np.float32)
+        obs, reward, terminated, truncated, info = env.step(action)
+        vobs, vreward, vdone, vinfo = venv.step(action[None])
+        assert np.float32(reward) == vreward[0]
+        assert (terminated or truncated) == bool(vdone[0])
+        for key in ("mhat", "xi", "is_success"):
+            assert info[key] == vinfo[0][key]
+        if terminated or truncated:
+            ended += 1
+            assert vinfo[0]["TimeLimit.truncated"] == truncated
+            for key in obs:
+                np.testing.assert_array_equal(obs[key], vinfo[0]["terminal_observation"][key])
+            obs, _ = env.reset()
+    assert ended >= 10
+
+
+def test_warm_start_gradient_reaches_the_first_message() -> None:
+    env = GuideScoutVecEnv(SMALL, n_envs=4, seed=0)
+    policy = RMADDPG("MultiInputPolicy", env, seed=0, learning_starts=10**9).policy
+    first: list[torch.Tensor] = []
+    guide = policy.guide
+
+    def recording_guide(obs: torch.Tensor, b1: torch.Tensor, target: bool = False):  # type: ignore[no-untyped-def]
+        m, b = guide(obs, b1, target)
+        m.retain_grad()
+        first.append(m)
+        return m, b
+
+    policy.guide = recording_guide  # type: ignore[method-assign]
+    g, z = sample_episodes(SMALL, 64, torch.Generator().manual_seed(0), policy.device)
+    returns, _ = unrolled_return(policy, SMALL, g, z)
+    returns.mean().backward()
+    assert len(first) == SMALL.steps_max
+    assert first[0].grad is not None and first[0].grad.abs().sum() > 0  # back through all 20 steps
+
+
+def test_warm_start_improves_the_return_and_copies_targets() -> None:
+    env = GuideScoutVecEnv(SMALL, n_envs=4, seed=0)
+    model = RMADDPG("MultiInputPolicy", env, seed=0, learning_starts=10**9)
+    policy = model.policy
+    g, z = sample_episodes(SMALL, 512, torch.Generator().manual_seed(99), policy.device)
+    with torch.no_grad():
+        before = unrolled_return(policy, SMALL, g, z)[0].mean()
+    warm_start(policy, SMALL, WarmStartOptions(updates=60, batch_size=128, learning_rate=3e-3), seed=1)
+    with torch.no_grad():
+        after = unrolled_return(policy, SMALL, g, z)[0].mean()
+    assert after > before + 1.0
+    for online, target in ((policy.guide_net, policy.guide_target), (policy.scout_net, policy.scout_target)):
+        for a, b in zip(online.parameters(), target.parameters(), strict=True):
+            assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize("field, value", [("updates", -1), ("batch_size", 0), ("learning_rate", -1.0)])
+def test_bad_warm_start_options(field: str, value: float) -> None:
+    with pytest.raises(ValueError, match=field):
+        WarmStartOptions(**{field: value})
+
+
+def test_device_auto_trains_and_predicts() -> None:
+    env = GuideScoutVecEnv(SMALL, n_envs=8, seed=0)
+    model = RMADDPG("MultiInputPolicy", env, seed=0, device="auto", batch_size=32, learning_starts=64)
+    model.learn(8 * 20)
+    assert model._n_updates > 0
+    device = model.policy.device
+    assert all(p.device == device for p in model.policy.parameters())
+    action, state = model.predict(env.reset(), episode_start=np.ones(8, dtype=bool))
+    assert action.shape == (8, 4) and state[0].shape == (8, 64)
+    batched = RMADDPGBatchedPolicy(model.policy)
+    result = failure_probability(batched, SMALL, 256, seed=3)
+    assert 0 <= result.p_fail <= 1
+
+
+def test_checkpoint_world_is_checked(tmp_path: Path) -> None:
+    env = GuideScoutVecEnv(SMALL, n_envs=4, seed=0)
+    model = RMADDPG("MultiInputPolicy", env, seed=0, learning_starts=10**9)
+    path = tmp_path / "small.zip"
+    model.save(path)
+    other_k = SMALL.replace(k=6.0)
+    with pytest.raises(ValueError, match="another world") as info:
+        RMADDPG.load(path, env=GuideScoutVecEnv(other_k, n_envs=4))
+    assert "\n" not in str(info.value)
+    with pytest.raises(ValueError, match="k 4.0 vs 6.0"):
+        failure_probability(str(path), other_k, 64, seed=0)
+    with pytest.raises(ValueError, match="context"):
+        failure_probability(str(path), SMALL.replace(context=False), 64, seed=0)
+    # Another SNR or episode length is fine: the environment applies the channel.
+    failure_probability(str(path), SMALL.replace(snr_db=-5.0, steps_max=25), 64, seed=0)
+    assert load_rmaddpg(path).policy.k == 4.0
