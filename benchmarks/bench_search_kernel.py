@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import time
+from typing import Any
 
 for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
@@ -23,15 +24,35 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from effcomm.envs import GuideScoutConfig  # noqa: E402
-from effcomm.evaluation import run_episodes  # noqa: E402
 from effcomm.heuristics import search_kernels as kern  # noqa: E402
 from effcomm.heuristics.search import HeuristicSearch  # noqa: E402
+from effcomm.runner import run_episodes  # noqa: E402
 
-Call = tuple[object, ...]
+Call = tuple[Any, ...]
+
+
+def _copy_one(a: Any) -> Any:
+    if isinstance(a, np.ndarray):
+        return a.copy()
+    if isinstance(a, tuple):  # the kernels' named tuples
+        return type(a)(*(_copy_one(f) for f in a))
+    return a
 
 
 def _copy(args: Call) -> Call:
-    return tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
+    """A copy of a call's arguments: arrays, and the arrays inside the named tuples, are copied."""
+    return tuple(_copy_one(a) for a in args)
+
+
+def _arrays(args: Call) -> list[np.ndarray]:
+    """Every array of a call's arguments, those inside the named tuples included."""
+    out: list[np.ndarray] = []
+    for a in args:
+        if isinstance(a, np.ndarray):
+            out.append(a)
+        elif isinstance(a, tuple):
+            out += _arrays(a)
+    return out
 
 
 def capture(config: GuideScoutConfig, episodes: int, seed: int) -> tuple[list[Call], list[Call]]:
@@ -40,7 +61,7 @@ def capture(config: GuideScoutConfig, episodes: int, seed: int) -> tuple[list[Ca
     outputs: list[Call] = []
     step = kern.step
 
-    def recording_step(*args: object) -> None:
+    def recording_step(*args: Any) -> None:
         inputs.append(_copy(args))
         step(*args)
         outputs.append(_copy(args))
@@ -64,7 +85,7 @@ def main() -> None:
     config = GuideScoutConfig(snr_db=args.snr_db, steps_max=args.steps_max)
     HeuristicSearch().warm_up(config)
     inputs, outputs = capture(config, args.episodes, args.seed)
-    rows = sum(int(c[15]) - int(c[14]) for c in inputs)  # r1 - r0 of each call
+    rows = sum(int(c[2]) - int(c[1]) for c in inputs)  # r1 - r0 of each call
     best = float("inf")
     exact = True
     for _ in range(args.repeat):
@@ -76,8 +97,7 @@ def main() -> None:
         exact &= all(
             np.array_equal(a, b, equal_nan=True)
             for got, want in zip(calls, outputs, strict=True)
-            for a, b in zip(got, want, strict=True)
-            if isinstance(a, np.ndarray)
+            for a, b in zip(_arrays(got), _arrays(want), strict=True)
         )
     print(
         json.dumps(

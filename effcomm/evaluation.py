@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -113,6 +113,38 @@ def _check_counts(episodes: int, seed: int, chunk_size: int, workers: int) -> No
             raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+
+
+@overload
+def failure_probability(
+    policy: BatchedPolicy | str,
+    config: GuideScoutConfig,
+    episodes: int = ...,
+    seed: int = ...,
+    *,
+    chunk_size: int = ...,
+    workers: int = ...,
+    progress: bool = ...,
+    return_outcomes: Literal[False] = ...,
+    tune_malloc: bool = ...,
+    on_chunk: ChunkHook | None = ...,
+) -> EvalResult: ...
+
+
+@overload
+def failure_probability(
+    policy: BatchedPolicy | str,
+    config: GuideScoutConfig,
+    episodes: int = ...,
+    seed: int = ...,
+    *,
+    chunk_size: int = ...,
+    workers: int = ...,
+    progress: bool = ...,
+    return_outcomes: Literal[True],
+    tune_malloc: bool = ...,
+    on_chunk: ChunkHook | None = ...,
+) -> tuple[EvalResult, EpisodeOutcomes]: ...
 
 
 def failure_probability(

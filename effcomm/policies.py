@@ -161,7 +161,8 @@ def _loaders_text() -> str:
     readers = [f"{lo.name} ({lo.description})" if lo.description else lo.name for lo in _LOADERS.values()]
     text = f", or a checkpoint of a loader: {', '.join(readers)}" if readers else "; no checkpoint loader"
     if _BROKEN_LOADERS:
-        text += "; loaders that failed to load: " + "; ".join(f"{k} ({v})" for k, v in _BROKEN_LOADERS.items())
+        broken = "; ".join(f"{k} ({v})" for k, v in _BROKEN_LOADERS.items())
+        text += f"; loaders that failed to load: {broken}"
     return text
 
 
@@ -198,7 +199,8 @@ def make_policy(spec: str) -> BatchedPolicy:
             loader = _find_loader(spec)
         if loader is not None:
             return loader.load(spec)
-        raise ValueError(f"unknown policy {spec!r}; choose one of {', '.join(policy_names())}{_loaders_text()}")
+        names = ", ".join(policy_names())
+        raise ValueError(f"unknown policy {spec!r}; choose one of {names}{_loaders_text()}")
     name, options = parse_spec(spec)
     try:
         return _REGISTRY[name](**options)

@@ -9,9 +9,11 @@ import pytest
 
 import effcomm.heuristics.search  # noqa: F401  (registers hc-search)
 from effcomm.envs import GuideScoutConfig
-from effcomm.evaluation import EvalResult, failure_probability, run_episodes
-from effcomm.heuristics.search import HeuristicSearch
+from effcomm.evaluation import EvalResult, failure_probability
+from effcomm.heuristics.search import HeuristicSearch, SearchOptions
+from effcomm.heuristics.search_store import StoreArrays
 from effcomm.policies import make_policy
+from effcomm.runner import run_episodes
 
 ALL_OFF = "hc-search:search=false,residual=false,xi_split=false"
 ONLY = {
@@ -65,8 +67,8 @@ def test_compiled_backend_plays_the_numpy_reference_exactly(snr, options):
     """The numba kernels are a faster implementation of the same scheme: episode for episode, the same
     steps, arrivals and powers as the whole-array numpy reference (backend="numpy")."""
     cfg = GuideScoutConfig(snr_db=snr)
-    a = run_episodes(HeuristicSearch(backend="numpy", **options), cfg, 21, 0, 2048)
-    b = run_episodes(HeuristicSearch(backend="numba", **options), cfg, 21, 0, 2048)
+    a = run_episodes(HeuristicSearch(SearchOptions(backend="numpy", **options)), cfg, 21, 0, 2048)
+    b = run_episodes(HeuristicSearch(SearchOptions(backend="numba", **options)), cfg, 21, 0, 2048)
     _assert_same_episodes(a, b)
 
 
@@ -75,8 +77,8 @@ def test_compiled_backend_matches_the_reference_for_other_windows(k):
     """Narrow and wide windows (S = 7 and S = 81 cells per axis: rows shorter than the pairwise-sum
     block, and more cells than a 64-bit mask holds) play the same episodes on both backends."""
     cfg = GuideScoutConfig(snr_db=-2.5, k=k)
-    a = run_episodes(HeuristicSearch(backend="numpy"), cfg, 5, 0, 1024)
-    b = run_episodes(HeuristicSearch(backend="numba"), cfg, 5, 0, 1024)
+    a = run_episodes(HeuristicSearch(SearchOptions(backend="numpy")), cfg, 5, 0, 1024)
+    b = run_episodes(HeuristicSearch(SearchOptions(backend="numba")), cfg, 5, 0, 1024)
     _assert_same_episodes(a, b)
 
 
@@ -99,7 +101,7 @@ def test_visited_cells_are_never_revisited(spec):
     """In phase 2 every position is a distinct cell, different from the cell it started phase 2 on."""
     cfg = GuideScoutConfig(snr_db=-5.0)
     visits: dict[int, list[tuple[float, float]]] = {}
-    pol = HeuristicSearch(**_options(spec))
+    pol = HeuristicSearch(SearchOptions(**_options(spec)))
 
     def hook(game, policy, m, a):
         for r in np.flatnonzero(policy.win):
@@ -128,16 +130,17 @@ class _Recorder(HeuristicSearch):
     """Records, per episode id, what the scout saw and the symbol map it used in the grid phase."""
 
     def __init__(self, **kw):
-        super().__init__(**kw)
+        super().__init__(SearchOptions(**kw))
         self.log: dict[int, dict] = {}
         self.ids = None
 
     def scout(self, obs):
         pre = {}
-        if self.wrow.size:
-            for q, r in enumerate(self.wrow):
-                pre[int(r)] = dict(cut=self.cut[q].copy(), c3=self.c3[q].copy(), sax=int(self.sax[q]),
-                                   amp=self.amp[q].copy())
+        st = self.store.a
+        if st.wrow.size:
+            for q, r in enumerate(st.wrow):
+                pre[int(r)] = dict(cut=st.cut[q].copy(), c3=st.c3[q].copy(), sax=int(st.sax[q]),
+                                   amp=st.amp[q].copy())
         d_used = self.d_used.copy()
         win_before = self.win.copy()
         out = super().scout(obs)
@@ -202,21 +205,22 @@ def test_grid_posterior_matches_brute_force(spec):
     origin: dict[int, tuple[float, float]] = {}
 
     def hook(game, policy, m, a):
-        for q, r in enumerate(policy.wrow):
+        for q, r in enumerate(policy.store.a.wrow):
             e = int(game.ids[r])
             rec = policy.log.get(e)
             if rec is None:
                 continue
             if e not in positions:
                 positions[e] = [rec["p_entry"]]
-                origin[e] = (policy.ox[q], policy.oy[q])
+                origin[e] = (policy.store.a.ox[q], policy.store.a.oy[q])
             positions[e].append((game.px[r], game.py[r]))
             if e % 97 != 0 or len(rec["steps"]) < 1 or game._terminated[r]:
                 continue  # (an episode that just ended has its last cell excluded: nothing is left)
             for st in rec["steps"]:
                 st["ox"], st["oy"] = origin[e]
             got, x0, y0 = policy.posterior(np.array([r]))
-            want, xs, ys = _brute_force(rec, cfg, positions[e], policy.residual, policy.search)
+            want, xs, ys = _brute_force(rec, cfg, positions[e], policy.options.residual,
+                                      policy.options.search)
             full = np.zeros((xs.size, ys.size))
             S = got.shape[1]
             for i in range(S):
@@ -262,11 +266,14 @@ def test_guide_does_not_write_the_scouts_memory():
     seen = [0]
     orig = pol.guide
 
+    def memory(k):
+        return getattr(pol.store.a if k in StoreArrays._fields else pol, k)
+
     def guide(obs):
-        before = {k: getattr(pol, k).copy() for k in scout_memory}
+        before = {k: memory(k).copy() for k in scout_memory}
         m = orig(obs)
         for k in scout_memory:
-            np.testing.assert_array_equal(getattr(pol, k), before[k], err_msg=k)
+            np.testing.assert_array_equal(memory(k), before[k], err_msg=k)
         seen[0] += int(pol.win.sum())
         return m
 

@@ -5,19 +5,12 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from effcomm.heuristics.hc import HCOptions, HeuristicMMSE, HeuristicTwoPhase
-from effcomm.heuristics.search import HeuristicSearch
+from effcomm.heuristics.search import HeuristicSearch, SearchOptions
 from effcomm.policies import register_policy
 
-__all__ = ["HCOptions", "HeuristicMMSE", "HeuristicSearch", "HeuristicTwoPhase"]
-
-
-def _search(**options: Any) -> HeuristicSearch:
-    return HeuristicSearch(**options)
-
+__all__ = ["HCOptions", "HeuristicMMSE", "HeuristicSearch", "HeuristicTwoPhase", "SearchOptions"]
 
 register_policy("hc-mmse", lambda **options: HeuristicMMSE(HCOptions(**options)))
 register_policy("hc-2phase", lambda **options: HeuristicTwoPhase(HCOptions(**options)))
-register_policy("hc-search", _search)
+register_policy("hc-search", lambda **options: HeuristicSearch(SearchOptions(**options)))

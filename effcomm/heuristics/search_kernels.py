@@ -1,11 +1,17 @@
-"""Compiled (numba) per-episode kernels of HC (Search)'s grid-posterior phase.
+"""HC (Search)'s compiled backend: numba per-episode kernels of the grid-posterior phase.
 
 :class:`~effcomm.heuristics.search.HeuristicSearch` keeps, per episode in phase 2, per-axis weights
 ``Px``, ``Py`` over the ``S = 2R+1`` window cells (largest weight 1), a support interval per axis, a
-visited list and the symbol map of the next step. Its numpy implementation
-(``backend="numpy"``) is the readable reference: every step runs a few dozen whole-array passes over the
-``(episodes, S)`` store. These kernels do the same work one episode (one row) at a time, which keeps a
-row in cache and skips the work that only a few rows need.
+visited list and the symbol map of the next step (:class:`~effcomm.heuristics.search_store.SearchStore`).
+Its numpy backend (:mod:`effcomm.heuristics.search_numpy`) is the readable reference: every step runs a
+few dozen whole-array passes over the ``(episodes, S)`` store. These kernels do the same work one episode
+(one row) at a time, which keeps a row in cache and skips the work that only a few rows need; the
+:class:`CompiledBackend` at the end is the thin layer that calls them.
+
+The kernels take the store's arrays, the observation, the outputs and the parameters as the named tuples
+of :mod:`effcomm.heuristics.search_store` (numba passes a named tuple field by field, so this costs
+nothing); the scheme's constants come in :class:`~effcomm.heuristics.search_store.SearchParams` rather
+than as compiled-in globals, so they are defined once and a cached kernel can never hold a stale copy.
 
 They give *bit-identical* results to the numpy reference, so that the two backends play the same
 episodes with the same outcomes (tested in ``tests/test_search.py``):
@@ -24,10 +30,20 @@ cells are *exactly* equally probable (probability zero for continuous noise; nev
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
+
+from effcomm.heuristics.search_numpy import add_gaussian, renormalise, residual_factors
+from effcomm.heuristics.search_store import (
+    Entry,
+    SearchParams,
+    SearchStore,
+    StepObs,
+    StepOut,
+    StoreArrays,
+)
 
 # numpy's float semantics (no ZeroDivisionError checks); helpers are inlined into the kernels. All are
 # compiled without numba's runtime (its option ``_nrt=False``, numba's own switch, used in its tests):
@@ -217,16 +233,10 @@ def _residual_row(
         w[r, i] = v if v >= floor else 0.0
 
 
-#: Weights below this (relative to the largest, 1) are set to 0: such a cell holds less than 1e-150 of
-#: the mass, and products of two weights then never reach the slow subnormal range. Must equal
-#: search._W_FLOOR.
-W_FLOOR = 1e-150
-
-
 @_inline
-def _finish_row(w: np.ndarray, r: int, mx: float) -> tuple[float, int]:
+def _finish_row(w: np.ndarray, r: int, mx: float, floor: float) -> tuple[float, int]:
     """Rescale row ``r`` to a largest weight of exactly 1 (``w /= mx``, skipped when ``mx == 1``), set
-    the weights below W_FLOOR to 0, and return the row's sum (numpy's pairwise order, :func:`_row_sum`)
+    the weights below ``floor`` to 0, and return the row's sum (numpy's pairwise order, :func:`_row_sum`)
     and the first index of the largest weight (``np.argmax``; -1 if no weight is 1 after all).
     Written as separate branch-free loops, which the compiler vectorises."""
     n = w.shape[1]
@@ -236,7 +246,7 @@ def _finish_row(w: np.ndarray, r: int, mx: float) -> tuple[float, int]:
     first = n
     for i in range(n):
         v = w[r, i]
-        v = v if v >= W_FLOOR else 0.0
+        v = v if v >= floor else 0.0
         w[r, i] = v
         c = i if v == 1.0 else n
         first = c if c < first else first
@@ -246,10 +256,10 @@ def _finish_row(w: np.ndarray, r: int, mx: float) -> tuple[float, int]:
 @_inline
 def _update_axis(
     w: np.ndarray, r: int, residual: bool, c: float, f: float, cut: float, c0: float, c1: float, c2: float,
-    split: bool, mode: int,
+    split: bool, mode: int, floor: float,
 ) -> tuple[float, int]:
-    """One axis of search.HeuristicSearch._update after ξ (the residual symbol, the rescaling to a
-    largest weight of 1, the floor); returns the row's sum and the first index of its largest weight.
+    """One axis of the numpy backend's update after ξ (the residual symbol, the rescaling to a largest
+    weight of 1, the floor); returns the row's sum and the first index of its largest weight.
 
     ``mode`` is that index before the update (weight 1). When it keeps its weight (ξ did not cut it and
     the symbol speaks for its side) the largest weight stays 1 there, so the rescaling is the identity
@@ -257,12 +267,12 @@ def _update_axis(
     intact = w[r, mode] == 1.0
     if residual and f != 1.0:
         if intact and _plus(float(mode), cut, c0, c1, c2, split) != (c < 0.0):
-            _residual_row(w, r, c, f, cut, c0, c1, c2, split, W_FLOOR)
+            _residual_row(w, r, c, f, cut, c0, c1, c2, split, floor)
             return _row_sum(w, r), mode
         _residual_row(w, r, c, f, cut, c0, c1, c2, split, 0.0)  # floored after the rescaling, as numpy
     elif intact:
         return _row_sum(w, r), mode
-    return _finish_row(w, r, _row_max(w, r))
+    return _finish_row(w, r, _row_max(w, r), floor)
 
 
 @_kernel
@@ -277,29 +287,18 @@ def move_rows(fields: tuple, src: np.ndarray, dst: np.ndarray) -> None:
 
 
 @_kernel
-def guide_symbols(
-    gx: np.ndarray,
-    gy: np.ndarray,
-    wrow: np.ndarray,
-    ox: np.ndarray,
-    oy: np.ndarray,
-    cut: np.ndarray,
-    c3: np.ndarray,
-    sax: np.ndarray,
-    amp: np.ndarray,
-    m: np.ndarray,
-) -> None:
-    """The guide's phase-2 symbols (search.HeuristicSearch.guide): for each store row, the treasure's
+def guide_symbols(a: StoreArrays, gx: np.ndarray, gy: np.ndarray, m: np.ndarray) -> None:
+    """The guide's phase-2 symbols (the numpy backend's ``guide``): for each store row, the treasure's
     window cell ``(gx - ox, gy - oy)`` under the row's symbol map gives a sign ±1 per axis, and
     ``m[wrow] = amp_x·s_x + j·amp_y·s_y`` (written as numpy evaluates that complex expression, signed
     zeros included)."""
-    for r in range(wrow.shape[0]):
-        er = wrow[r]
-        c0, c1, c2 = c3[r, 0], c3[r, 1], c3[r, 2]
-        sx = 1.0 if _plus(gx[er] - ox[r], cut[r, 0], c0, c1, c2, sax[r] == 0) else -1.0
-        sy = 1.0 if _plus(gy[er] - oy[r], cut[r, 1], c0, c1, c2, sax[r] == 1) else -1.0
-        re = amp[r, 0] * sx
-        im = amp[r, 1] * sy
+    for r in range(a.wrow.shape[0]):
+        er = a.wrow[r]
+        c0, c1, c2 = a.c3[r, 0], a.c3[r, 1], a.c3[r, 2]
+        sx = 1.0 if _plus(gx[er] - a.ox[r], a.cut[r, 0], c0, c1, c2, a.sax[r] == 0) else -1.0
+        sy = 1.0 if _plus(gy[er] - a.oy[r], a.cut[r, 1], c0, c1, c2, a.sax[r] == 1) else -1.0
+        re = a.amp[r, 0] * sx
+        im = a.amp[r, 1] * sy
         m[er] = complex(re + (0.0 * im - 0.0), 0.0 + (0.0 + im))
 
 
@@ -322,96 +321,61 @@ def _entry_axis(w: np.ndarray, r: int, o: float, mu: float, hl: float, lo: float
 
 
 @_kernel
-def enter_rows(
-    rows: np.ndarray,
-    px: np.ndarray,
-    py: np.ndarray,
-    lam: np.ndarray,
-    wx: np.ndarray,
-    wy: np.ndarray,
-    n0: int,
-    wrow: np.ndarray,
-    lx: np.ndarray,
-    ly: np.ndarray,
-    ox: np.ndarray,
-    oy: np.ndarray,
-    sup: np.ndarray,
-    vi: np.ndarray,
-    vj: np.ndarray,
-    vn: np.ndarray,
-    cut: np.ndarray,
-    c3: np.ndarray,
-    sax: np.ndarray,
-    amp: np.ndarray,
-    mode: np.ndarray,
-    params: tuple[float, float, float, float, bool],
-) -> None:
-    """search.HeuristicSearch._enter for episodes ``rows`` into store rows ``n0, n0+1, …``: the window
+def enter_rows(a: StoreArrays, n0: int, rows: np.ndarray, e: Entry, prm: SearchParams) -> None:
+    """The numpy backend's ``enter`` for episodes ``rows`` into store rows ``n0, n0+1, …``: the window
     origin, the support (the context box just observed), the log-weights of HC's Gaussian ``N(μ, 1/Λ)``
     minus their maximum, clamped at -700 (exponentiated afterwards by numpy; the clamped entries end
     below the floor either way), and the empty symbol map; with ``search`` the visited list holds the
-    window centre ``(R, R)`` (the episode goes on: ``g ≠ rint(p)``).
-
-    :param params: ``(R, h, height, width, search)``.
-    """
-    rad, h, height, width, search = params
+    window centre ``(R, R)`` (the episode goes on: ``g ≠ rint(p)``)."""
+    rad, h = prm.radius, prm.half_k
     for q in range(rows.shape[0]):
-        e = rows[q]
+        ep = rows[q]
         r = n0 + q
-        p_x, p_y, la = px[e], py[e], lam[e]
+        p_x, p_y, la = e.px[ep], e.py[ep], e.lam[ep]
         o_x = np.rint(p_x) - rad
         o_y = np.rint(p_y) - rad
-        wrow[r] = e
-        ox[r] = o_x
-        oy[r] = o_y
-        sup[r, 0] = max(np.ceil(p_x - h), 0.0) - o_x
-        sup[r, 1] = min(np.floor(p_x + h), height) - o_x
-        sup[r, 2] = max(np.ceil(p_y - h), 0.0) - o_y
-        sup[r, 3] = min(np.floor(p_y + h), width) - o_y
+        a.wrow[r] = ep
+        a.ox[r] = o_x
+        a.oy[r] = o_y
+        a.sup[r, 0] = max(np.ceil(p_x - h), 0.0) - o_x
+        a.sup[r, 1] = min(np.floor(p_x + h), prm.height) - o_x
+        a.sup[r, 2] = max(np.ceil(p_y - h), 0.0) - o_y
+        a.sup[r, 3] = min(np.floor(p_y + h), prm.width) - o_y
         hl = -0.5 * la
-        _entry_axis(lx, r, o_x, wx[e] / la, hl, sup[r, 0], sup[r, 1])
-        _entry_axis(ly, r, o_y, wy[e] / la, hl, sup[r, 2], sup[r, 3])
-        for c in range(vi.shape[1]):
-            vi[r, c] = 0
-            vj[r, c] = 0
-        vn[r] = 0
-        if search:
-            vi[r, 0] = int(rad)
-            vj[r, 0] = int(rad)
-            vn[r] = 1
-        cut[r, 0] = 0.0
-        cut[r, 1] = 0.0
-        c3[r, 0] = 0.0
-        c3[r, 1] = 0.0
-        c3[r, 2] = 0.0
-        sax[r] = -1
-        amp[r, 0] = 0.0
-        amp[r, 1] = 0.0
-        mode[r, 0] = 0
-        mode[r, 1] = 0
+        _entry_axis(a.Px, r, o_x, e.wx[ep] / la, hl, a.sup[r, 0], a.sup[r, 1])
+        _entry_axis(a.Py, r, o_y, e.wy[ep] / la, hl, a.sup[r, 2], a.sup[r, 3])
+        for c in range(a.vi.shape[1]):
+            a.vi[r, c] = 0
+            a.vj[r, c] = 0
+        a.vn[r] = 0
+        if prm.search:
+            a.vi[r, 0] = int(rad)
+            a.vj[r, 0] = int(rad)
+            a.vn[r] = 1
+        a.cut[r, 0] = 0.0
+        a.cut[r, 1] = 0.0
+        a.c3[r, 0] = 0.0
+        a.c3[r, 1] = 0.0
+        a.c3[r, 2] = 0.0
+        a.sax[r] = -1
+        a.amp[r, 0] = 0.0
+        a.amp[r, 1] = 0.0
+        a.mode[r, 0] = 0
+        a.mode[r, 1] = 0
 
 
 @_kernel
-def xi_update(
-    wx: np.ndarray,
-    wy: np.ndarray,
-    sup: np.ndarray,
-    ox: np.ndarray,
-    oy: np.ndarray,
-    px: np.ndarray,
-    py: np.ndarray,
-    xi: np.ndarray,
-    h: float,
-) -> None:
-    """search.HeuristicSearch._xi_update for every store row, in place: fold ξ observed at ``p`` into
-    the supports and zero the weights outside them (:func:`_xi_row`). Used with ``residual=false``; with
-    the residual symbols :func:`step` does it in its pass."""
-    for r in range(wx.shape[0]):
-        bx0 = np.ceil(px[r] - h) - ox[r]
-        bx1 = np.floor(px[r] + h) - ox[r]
-        by0 = np.ceil(py[r] - h) - oy[r]
-        by1 = np.floor(py[r] + h) - oy[r]
-        _xi_row(wx, wy, sup, r, bx0, bx1, by0, by1, xi[r])
+def xi_update(a: StoreArrays, r0: int, r1: int, obs: StepObs, half_k: float) -> None:
+    """The numpy backend's ξ update for store rows ``r0 … r1-1``, in place: fold ξ observed at ``p``
+    into the supports and zero the weights outside them (:func:`_xi_row`). Used with
+    ``residual=false``; with the residual symbols :func:`step` does it in its pass."""
+    for r in range(r0, r1):
+        er = a.wrow[r]
+        bx0 = np.ceil(obs.px[er] - half_k) - a.ox[r]
+        bx1 = np.floor(obs.px[er] + half_k) - a.ox[r]
+        by0 = np.ceil(obs.py[er] - half_k) - a.oy[r]
+        by1 = np.floor(obs.py[er] + half_k) - a.oy[r]
+        _xi_row(a.Px, a.Py, a.sup, r, bx0, bx1, by0, by1, obs.xi[er])
 
 
 @_inline
@@ -423,8 +387,8 @@ def _best_unvisited(
     ``bj`` is the index of the largest ``ey``). In a window row ``i`` without visited cells the best
     cell is ``(i, bj)``; the few rows with visited cells are scanned with their visited cells skipped,
     unless even ``(i, bj)`` could not beat the best found so far. ``flag`` is scratch ``(2, S)`` of
-    False (rows, columns; left so). Exact (search.HeuristicSearch._best_unvisited finds the same cell by
-    rank pairs; the two can differ only between exactly equally probable cells)."""
+    False (rows, columns; left so). Exact (the numpy backend finds the same cell by rank pairs; the two
+    can differ only between exactly equally probable cells)."""
     s = ex.shape[1]
     for q in range(nv):
         flag[0, vi[r, q]] = True
@@ -457,103 +421,176 @@ def _best_unvisited(
     return best_i, best_j
 
 
+class Residual(NamedTuple):
+    """This step's residual symbol per store row ``r`` (indexed ``r - r0``): the log-likelihood gains
+    ``cx``, ``cy`` of the ``+A`` side and the factors ``fx = exp(-|cx|)``, ``fy``
+    (:func:`~effcomm.heuristics.search_numpy.residual_factors`)."""
+
+    cx: np.ndarray
+    cy: np.ndarray
+    fx: np.ndarray
+    fy: np.ndarray
+
+
+class Scratch(NamedTuple):
+    """Scratch of :func:`step`, each ``(2, S)`` (one row per axis)."""
+
+    mg: np.ndarray  #: the per-axis marginals (visited cells excluded)
+    cum: np.ndarray  #: their cumulative sums, shared by the ξ split and the symbol map
+    flag: np.ndarray  #: bool, False (left so): the best-unvisited search's marks
+
+
+@_inline
+def _split(
+    a: StoreArrays, r: int, er: int, obs: StepObs, prm: SearchParams, cum: np.ndarray, qx: int, qy: int,
+    z: float,
+) -> tuple[float, float, int, float, float]:
+    """The numpy backend's ξ split for store row ``r`` (episode ``er``), given the cumulative marginals
+    ``cum`` and their counts below ``z/2``: the position, the axis and cut, and the score (``inf``: no
+    split possible). Written with selects and non-short-circuit tests: these branches are
+    unpredictable."""
+    h, k = prm.half_k, prm.k
+    best = np.inf
+    out_x = out_y = out_cut = 0.0
+    out_axis = 0
+    for axis in range(2):
+        if axis == 0:
+            lo, hi, lo_o, hi_o = a.sup[r, 0], a.sup[r, 1], a.sup[r, 2], a.sup[r, 3]
+            o_cut, o_oth, p_cut, p_oth = a.ox[r], a.oy[r], obs.px[er], obs.py[er]
+            size_cut, size_oth = prm.height, prm.width
+        else:
+            lo, hi, lo_o, hi_o = a.sup[r, 2], a.sup[r, 3], a.sup[r, 0], a.sup[r, 1]
+            o_cut, o_oth, p_cut, p_oth = a.oy[r], a.ox[r], obs.py[er], obs.px[er]
+            size_cut, size_oth = prm.width, prm.height
+        ct = _cut(cum, axis, qx if axis == 0 else qy, 0.5 * z, int(lo), int(max(hi - 1, lo)))
+        e = abs(cum[axis, ct] / z - 0.5)
+        e = e if hi > lo else np.inf
+        at = o_cut + ct
+        cand0 = at - h
+        cand1 = at + 1 + h
+        d0 = abs(cand0 - p_cut)
+        d1 = abs(cand1 - p_cut)
+        d0 = d0 if (cand0 >= 0) & (cand0 <= size_cut) & (d0 <= k) else np.inf
+        d1 = d1 if (cand1 >= 0) & (cand1 <= size_cut) & (d1 <= k) else np.inf
+        pick1 = d1 < d0
+        pos_cut = cand1 if pick1 else cand0
+        dmin = d1 if pick1 else d0
+        lo_c = max(o_oth + hi_o - h, 0.0)
+        hi_c = min(o_oth + lo_o + h, size_oth)
+        pos_oth = _clip(np.rint(p_oth), lo_c, hi_c)
+        ok = (dmin < np.inf) & (abs(pos_oth - p_oth) <= k) & (lo_c <= hi_c)
+        e = e if ok else np.inf
+        better = e < best
+        best = e if better else best
+        first_x = pos_cut if axis == 0 else pos_oth
+        first_y = pos_oth if axis == 0 else pos_cut
+        out_x = first_x if better else out_x
+        out_y = first_y if better else out_y
+        out_axis = axis if better else out_axis
+        out_cut = float(ct) if better else out_cut
+    return out_x, out_y, out_axis, out_cut, best
+
+
+@_inline
+def _symbol_map(
+    a: StoreArrays, r: int, prm: SearchParams, cum: np.ndarray, mg: np.ndarray, z: float, split_axis: int,
+    split_cut: float,
+) -> None:
+    """The numpy backend's symbol map for store row ``r`` from the marginals ``mg`` (landing cell
+    already excluded) and their normaliser ``z``: one cut per axis where the mass below is closest to
+    half, three on the ξ-split axis, and the amplitudes."""
+    s = mg.shape[1]
+    z = max(z, 1e-300)
+    qx, qy, hx, hy = _cumsum_stats(mg, cum, 0.5 * z)
+    for axis in range(2):
+        a.cut[r, axis] = _cut(cum, axis, qx if axis == 0 else qy, 0.5 * z, 0, s - 2)
+        if split_axis == axis:
+            at = split_cut
+            fa = cum[axis, int(at)]
+            t1 = 0.5 * fa
+            t2 = 0.5 * (fa + z)
+            q1 = _count_below(cum, axis, t1)
+            q2 = _count_below(cum, axis, t2)
+            e1 = float(_cut(cum, axis, q1, t1, 0, int(max(at - 1, 0.0))))
+            e2 = float(_cut(cum, axis, q2, t2, int(at) + 1, s - 2))
+            a.c3[r, 0] = e1 if at >= 1 else -1.0
+            a.c3[r, 1] = at
+            a.c3[r, 2] = e2 if at + 1 <= s - 2 else s + 1.0
+    a.sax[r] = split_axis
+    dx = hx >= (1.0 - prm.decided) * z
+    dy = hy >= (1.0 - prm.decided) * z
+    if dx and not dy:
+        a.amp[r, 0], a.amp[r, 1] = 0.0, 1.0
+    elif dy and not dx:
+        a.amp[r, 0], a.amp[r, 1] = 1.0, 0.0
+    else:
+        a.amp[r, 0], a.amp[r, 1] = prm.diag, prm.diag
+
+
 @_kernel
 def step(
-    ex: np.ndarray,
-    ey: np.ndarray,
-    ox: np.ndarray,
-    oy: np.ndarray,
-    sup: np.ndarray,
-    vi: np.ndarray,
-    vj: np.ndarray,
-    vn: np.ndarray,
-    cut: np.ndarray,
-    c3: np.ndarray,
-    sax: np.ndarray,
-    amp: np.ndarray,
-    mode: np.ndarray,
-    wrow: np.ndarray,
-    r0: int,
-    r1: int,
-    px: np.ndarray,
-    py: np.ndarray,
-    xi: np.ndarray,
-    skip: np.ndarray,
-    cx: np.ndarray,
-    cy: np.ndarray,
-    fx: np.ndarray,
-    fy: np.ndarray,
-    flags: tuple[bool, bool, bool, bool, bool],
-    params: tuple[float, float, float, float, float, float, float],
-    ax: np.ndarray,
-    ay: np.ndarray,
-    splits: np.ndarray,
-    visits: np.ndarray,
-    mg: np.ndarray,
-    cum: np.ndarray,
-    flag: np.ndarray,
+    a: StoreArrays, r0: int, r1: int, do_update: bool, want_split: bool, obs: StepObs, res: Residual,
+    prm: SearchParams, out: StepOut, scratch: Scratch,
 ) -> None:
-    """One phase-2 step of store rows ``r0 … r1-1``: with ``do_update``, search.HeuristicSearch._update
-    (ξ, the residual symbol, the renormalisation), then _choose (the target of the
-    move, the landing cell, the next symbol map). ``cx``, ``cy``, ``fx``, ``fy`` are indexed ``r - r0``;
-    the observation (``px``, ``py``, ``xi``), ``skip`` and the outputs by the episode row ``wrow[r]``.
+    """One phase-2 step of store rows ``r0 … r1-1``: with ``do_update``, the numpy backend's update (ξ,
+    the residual symbol, the renormalisation), then its choice of the move (the target, the landing
+    cell, the next symbol map). ``res`` is indexed ``r - r0``; ``obs`` and ``out`` by the episode row
+    ``wrow[r]``. Episodes in ``obs.skip`` have ended: their store rows are left as they are (action 0).
 
-    Rows are addressed as ``a[r, i]`` throughout, never as views ``a[r]``: every view would cost two
-    atomic reference-count updates.
+    Rows are addressed as ``a.Px[r, i]`` throughout, never as views ``a.Px[r]``: every view would cost
+    two atomic reference-count updates. ``a.mode`` (per row and axis, the first index of the largest
+    weight, 1) is kept up to date here. The caller guarantees the visited lists' capacity.
 
-    :param mode: per row and axis, the first index of the largest weight (1), kept up to date here.
-    :param skip: episode rows that have ended: their store rows are left as they are (action 0).
-    :param flags: ``(do_update, context, search, residual, want_split)``.
-    :param params: ``(split_below, h, k, height, width, diag, decided)``.
-    :param ax: the scout's action (output, with ``ay``).
-    :param splits: incremented where a ξ split was taken (output).
-    :param visits: incremented where the landing cell joined the visited list (output; the caller
-        guarantees the lists' capacity).
-    :param mg: scratch ``(2, S)``: the per-axis marginals (visited cells excluded).
-    :param cum: scratch ``(2, S)``: their cumulative sums, shared by the ξ split and the symbol map.
-    :param flag: scratch ``(2, S)`` of False (left so).
+    :param want_split: ξ splits are allowed this step (option on, context, not the last step).
     """
-    do_update, context, search, residual, want_split = flags
-    split_below, h, k, height, width, diag, decided = params
+    ex, ey, vi, vj = a.Px, a.Py, a.vi, a.vj
+    mg, cum, flag = scratch.mg, scratch.cum, scratch.flag
     s = ex.shape[1]
+    k = prm.k
     for r in range(r0, r1):
         j0 = r - r0
-        er = wrow[r]
-        if skip[er]:
-            ax[er] = 0.0
-            ay[er] = 0.0
+        er = a.wrow[r]
+        if obs.skip[er]:
+            out.ax[er] = 0.0
+            out.ay[er] = 0.0
             continue
-        nv = vn[r]
-        c0, c1, c2 = c3[r, 0], c3[r, 1], c3[r, 2]
+        nv = a.vn[r]
         if do_update:
-            if context:
-                bx0 = np.ceil(px[er] - h) - ox[r]
-                bx1 = np.floor(px[er] + h) - ox[r]
-                by0 = np.ceil(py[er] - h) - oy[r]
-                by1 = np.floor(py[er] + h) - oy[r]
-                _xi_row(ex, ey, sup, r, bx0, bx1, by0, by1, xi[er])
-            sx, sy = sax[r] == 0, sax[r] == 1
-            zx, bi = _update_axis(ex, r, residual, cx[j0], fx[j0], cut[r, 0], c0, c1, c2, sx, mode[r, 0])
-            zy, bj = _update_axis(ey, r, residual, cy[j0], fy[j0], cut[r, 1], c0, c1, c2, sy, mode[r, 1])
+            if prm.context:
+                bx0 = np.ceil(obs.px[er] - prm.half_k) - a.ox[r]
+                bx1 = np.floor(obs.px[er] + prm.half_k) - a.ox[r]
+                by0 = np.ceil(obs.py[er] - prm.half_k) - a.oy[r]
+                by1 = np.floor(obs.py[er] + prm.half_k) - a.oy[r]
+                _xi_row(ex, ey, a.sup, r, bx0, bx1, by0, by1, obs.xi[er])
+            c0, c1, c2 = a.c3[r, 0], a.c3[r, 1], a.c3[r, 2]
+            sx, sy = a.sax[r] == 0, a.sax[r] == 1
+            zx, bi = _update_axis(
+                ex, r, prm.residual, res.cx[j0], res.fx[j0], a.cut[r, 0], c0, c1, c2, sx, a.mode[r, 0],
+                prm.floor,
+            )
+            zy, bj = _update_axis(
+                ey, r, prm.residual, res.cy[j0], res.fy[j0], a.cut[r, 1], c0, c1, c2, sy, a.mode[r, 1],
+                prm.floor,
+            )
         else:  # rows whose largest weight is already exactly 1 (just entered, or updated by numpy)
-            zx, bi = _finish_row(ex, r, 1.0)
-            zy, bj = _finish_row(ey, r, 1.0)
+            zx, bi = _finish_row(ex, r, 1.0, prm.floor)
+            zy, bj = _finish_row(ey, r, 1.0, prm.floor)
         if bi < 0:
             bi = _argmax(ex, r)
         if bj < 0:
             bj = _argmax(ey, r)
-        mode[r, 0] = bi
-        mode[r, 1] = bj
-        # -- the most probable unvisited cell (exact; search._rank_pairs) --------------------------------
-        if search and _listed(vi, vj, r, nv, bi, bj):
+        a.mode[r, 0] = bi
+        a.mode[r, 1] = bj
+        # -- the most probable unvisited cell (exact) -----------------------------------------------------
+        if prm.search and _listed(vi, vj, r, nv, bi, bj):
             bi, bj = _best_unvisited(ex, ey, vi, vj, r, nv, bj, flag)
         bw = ex[r, bi] * ey[r, bj]
-        t_x = ox[r] + bi
-        t_y = oy[r] + bj
+        t_x = a.ox[r] + bi
+        t_y = a.oy[r] + bj
         split_axis = -1
         split_cut = 0.0
         z = 0.0
-        if residual or want_split:
+        if prm.residual or want_split:
             for i in range(s):
                 mg[0, i] = ex[r, i] * zy
                 mg[1, i] = ey[r, i] * zx
@@ -566,99 +603,89 @@ def step(
                 mg[1, jj] -= w
                 acc += w
             z = z - acc
-        # -- ξ split (search.HeuristicSearch._split) --------------------------------------------------------
-        do_split = want_split and bw < split_below * z
-        if do_split:
+        # -- ξ split ----------------------------------------------------------------------------------------
+        if want_split and bw < prm.split_below * z:
             qx, qy, _, _ = _cumsum_stats(mg, cum, 0.5 * z)
-            best = np.inf
-            out_x = out_y = out_cut = 0.0
-            out_axis = 0
-            for axis in range(2):
-                if axis == 0:
-                    lo, hi, lo_o, hi_o = sup[r, 0], sup[r, 1], sup[r, 2], sup[r, 3]
-                    o_cut, o_oth, p_cut, p_oth = ox[r], oy[r], px[er], py[er]
-                    size_cut, size_oth = height, width
-                else:
-                    lo, hi, lo_o, hi_o = sup[r, 2], sup[r, 3], sup[r, 0], sup[r, 1]
-                    o_cut, o_oth, p_cut, p_oth = oy[r], ox[r], py[er], px[er]
-                    size_cut, size_oth = width, height
-                ct = _cut(cum, axis, qx if axis == 0 else qy, 0.5 * z, int(lo), int(max(hi - 1, lo)))
-                # (written with selects and non-short-circuit tests: these branches are unpredictable)
-                e = abs(cum[axis, ct] / z - 0.5)
-                e = e if hi > lo else np.inf
-                a = o_cut + ct
-                cand0 = a - h
-                cand1 = a + 1 + h
-                d0 = abs(cand0 - p_cut)
-                d1 = abs(cand1 - p_cut)
-                d0 = d0 if (cand0 >= 0) & (cand0 <= size_cut) & (d0 <= k) else np.inf
-                d1 = d1 if (cand1 >= 0) & (cand1 <= size_cut) & (d1 <= k) else np.inf
-                pick1 = d1 < d0
-                pos_cut = cand1 if pick1 else cand0
-                dmin = d1 if pick1 else d0
-                lo_c = max(o_oth + hi_o - h, 0.0)
-                hi_c = min(o_oth + lo_o + h, size_oth)
-                pos_oth = _clip(np.rint(p_oth), lo_c, hi_c)
-                ok = (dmin < np.inf) & (abs(pos_oth - p_oth) <= k) & (lo_c <= hi_c)
-                e = e if ok else np.inf
-                better = e < best
-                best = e if better else best
-                first_x = pos_cut if axis == 0 else pos_oth
-                first_y = pos_oth if axis == 0 else pos_cut
-                out_x = first_x if better else out_x
-                out_y = first_y if better else out_y
-                out_axis = axis if better else out_axis
-                out_cut = float(ct) if better else out_cut
+            out_x, out_y, out_axis, out_cut, best = _split(a, r, er, obs, prm, cum, qx, qy, z)
             if best < np.inf:
                 t_x, t_y = out_x, out_y
                 split_axis, split_cut = out_axis, out_cut
-                splits[er] += 1
-        ax[er] = t_x - px[er]
-        ay[er] = t_y - py[er]
-        land_x = _clip(px[er] + _clip(t_x - px[er], -k, k), 0.0, height)
-        land_y = _clip(py[er] + _clip(t_y - py[er], -k, k), 0.0, width)
-        li_f = np.rint(land_x) - ox[r]
-        lj_f = np.rint(land_y) - oy[r]
+                out.splits[er] += 1
+        p_x, p_y = obs.px[er], obs.py[er]
+        out.ax[er] = t_x - p_x
+        out.ay[er] = t_y - p_y
+        land_x = _clip(p_x + _clip(t_x - p_x, -k, k), 0.0, prm.height)
+        land_y = _clip(p_y + _clip(t_y - p_y, -k, k), 0.0, prm.width)
+        li_f = np.rint(land_x) - a.ox[r]
+        lj_f = np.rint(land_y) - a.oy[r]
         inw = li_f >= 0 and li_f < s and lj_f >= 0 and lj_f < s
         li = int(_clip(li_f, 0.0, s - 1.0))
         lj = int(_clip(lj_f, 0.0, s - 1.0))
-        new_visit = search and inw and not _listed(vi, vj, r, nv, li, lj)
-        if residual:
+        new_visit = prm.search and inw and not _listed(vi, vj, r, nv, li, lj)
+        if prm.residual:
             if new_visit:
                 # the landing cell is excluded next step if the episode goes on
                 w = ex[r, li] * ey[r, lj]
                 mg[0, li] -= w
                 mg[1, lj] -= w
                 z -= w
-            # -- the symbol map of the next step (search.HeuristicSearch._symbol_map) ----------------------
-            z = max(z, 1e-300)
-            qx, qy, hx, hy = _cumsum_stats(mg, cum, 0.5 * z)
-            for axis in range(2):
-                cut[r, axis] = _cut(cum, axis, qx if axis == 0 else qy, 0.5 * z, 0, s - 2)
-                if split_axis == axis:
-                    a = split_cut
-                    fa = cum[axis, int(a)]
-                    t1 = 0.5 * fa
-                    t2 = 0.5 * (fa + z)
-                    q1 = _count_below(cum, axis, t1)
-                    q2 = _count_below(cum, axis, t2)
-                    e1 = float(_cut(cum, axis, q1, t1, 0, int(max(a - 1, 0.0))))
-                    e2 = float(_cut(cum, axis, q2, t2, int(a) + 1, s - 2))
-                    c3[r, 0] = e1 if a >= 1 else -1.0
-                    c3[r, 1] = a
-                    c3[r, 2] = e2 if a + 1 <= s - 2 else s + 1.0
-            sax[r] = split_axis
-            dx = hx >= (1.0 - decided) * z
-            dy = hy >= (1.0 - decided) * z
-            if dx and not dy:
-                amp[r, 0], amp[r, 1] = 0.0, 1.0
-            elif dy and not dx:
-                amp[r, 0], amp[r, 1] = 1.0, 0.0
-            else:
-                amp[r, 0], amp[r, 1] = diag, diag
+            _symbol_map(a, r, prm, cum, mg, z, split_axis, split_cut)
         if new_visit:
             vi[r, nv] = li
             vj[r, nv] = lj
-            vn[r] = nv + 1
-            visits[er] += 1
+            a.vn[r] = nv + 1
+            out.visits[er] += 1
+
+
+# -- the backend ------------------------------------------------------------------------------------------
+_NO_RESIDUAL = Residual(*(np.zeros(0),) * 4)
+
+
+class CompiledBackend:
+    """The compiled backend (:class:`~effcomm.heuristics.search_store.SearchBackend`): the kernels above,
+    plus numpy's ``exp`` and, with ``residual=false``, the numpy backend's Gaussian update."""
+
+    compiled = True
+
+    def __init__(self) -> None:
+        self._scratch: Scratch | None = None
+
+    def move_rows(self, fields: tuple[np.ndarray, ...], src: np.ndarray, dst: np.ndarray) -> None:
+        move_rows(fields, src, dst)
+
+    def guide(self, store: SearchStore, gx: np.ndarray, gy: np.ndarray, m: np.ndarray) -> None:
+        guide_symbols(store.a, gx, gy, m)
+
+    def enter(self, store: SearchStore, rows: np.ndarray, e: Entry, prm: SearchParams) -> None:
+        n0 = len(store)
+        new = store.extend(rows.size)
+        # everything but exp (numpy's, as in the reference); the step that follows floors the weights
+        enter_rows(store.a, n0, rows, e, prm)
+        np.exp(new.Px, out=new.Px)
+        np.exp(new.Py, out=new.Py)
+
+    def step(
+        self, store: SearchStore, r0: int, r1: int, update: bool, want_split: bool, obs: StepObs,
+        prm: SearchParams, out: StepOut,
+    ) -> None:
+        if prm.search:
+            store.reserve_visit(r0, r1)
+        a = store.a
+        res = _NO_RESIDUAL
+        if update and not prm.residual:  # HC's Gaussian message: numpy, then the step without update
+            v = store.view(r0, r1)
+            rows = v.wrow
+            if prm.context:
+                xi_update(a, r0, r1, obs, prm.half_k)
+            add_gaussian(v, obs.px[rows], obs.py[rows], obs.mhat[rows], obs.d[rows], prm.noise_var, prm.floor)
+            renormalise(v, prm.floor)
+            update = False
+        elif update:
+            res = Residual(*residual_factors(a.amp[r0:r1], obs.mhat[a.wrow[r0:r1]], prm.noise_var))
+        step(a, r0, r1, update, want_split, obs, res, prm, out, self._scratch_for(store.size))
+
+    def _scratch_for(self, s: int) -> Scratch:
+        if self._scratch is None or self._scratch.mg.shape[1] != s:
+            self._scratch = Scratch(np.empty((2, s)), np.empty((2, s)), np.zeros((2, s), dtype=bool))
+        return self._scratch
 
