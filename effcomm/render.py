@@ -267,7 +267,9 @@ def write_gif(
     if not fps > 0:
         raise ValueError(f"fps must be > 0, got {fps}")
     octree = Image.Quantize.FASTOCTREE  # fast, and exact enough for flat plot colours
-    images = [Image.fromarray(np.asarray(f, dtype=np.uint8)).quantize(colors=64, method=octree) for f in frames]
+    images = [
+        Image.fromarray(np.asarray(f, dtype=np.uint8)).quantize(colors=64, method=octree) for f in frames
+    ]
     duration = max(int(round(1000.0 / fps)), 20)
     durations = [duration] * len(images)
     durations[-1] = duration * max(1, hold_last)
