@@ -3,6 +3,7 @@ each agent observes, and the heuristics played through it agree with the other f
 
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,6 +24,7 @@ from effcomm.envs.streams import ArrayNoise, episode_generator, episode_treasure
 from effcomm.evaluation import failure_probability  # noqa: E402
 from effcomm.policies import make_policy  # noqa: E402
 
+ZOO_MODEL = Path(__file__).resolve().parents[1] / "runs/zoo/rmaddpg/GuideScout-v0_0db/best_model.zip"
 SMALL = {"height": 32, "width": 32, "k": 4.0, "steps_max": 20, "snr_db": 10.0}
 Z = 4.5  # two-sided tolerance in binomial standard deviations
 
@@ -77,13 +79,14 @@ def test_turns_observations_and_shared_reward():
 
 
 class _Pair:
-    """A heuristic's guide and scout as two callables on the AEC observations (one episode, n = 1).
+    """A scheme's guide and scout as two callables on the AEC observations (one episode, n = 1): any
+    BatchedPolicy (a heuristic, or a zoo model split into its two actors), given as a spec or an object.
 
     With ``float32=True`` the positions are rounded to float32 first, as the Gymnasium face gives them.
     """
 
     def __init__(self, spec, cfg, float32=False):
-        self.policy = make_policy(spec)
+        self.policy = make_policy(spec) if isinstance(spec, str) else spec
         self.policy.reset(1, cfg)
         self.k = cfg.k
         self.float32 = float32
@@ -127,7 +130,7 @@ def _play_single_game(spec, cfg, seed, episode):
     g = episode_treasure(seed, episode, cfg.height, cfg.width)
     eps = episode_generator(seed, episode).standard_normal((cfg.steps_max, 1, 2))
     game = GuideScoutGame(cfg, g[None, :], ArrayNoise(eps))
-    policy = make_policy(spec)
+    policy = make_policy(spec) if isinstance(spec, str) else spec
     policy.reset(1, cfg)
     for _ in range(cfg.steps_max):
         game.transmit(policy.guide(game.guide_observation()))
@@ -170,6 +173,21 @@ def test_heuristics_through_aec_equal_the_batched_game(spec):
         outcomes.append(arrived)
         e.reset()
     assert not all(outcomes) and any(outcomes)  # both kinds of episode were compared
+
+
+@pytest.mark.skipif(not ZOO_MODEL.exists(), reason="the committed zoo model is not in this checkout")
+def test_zoo_model_split_into_its_actors_through_aec_equals_the_batched_game(one_torch_thread):
+    cfg = GuideScoutConfig(snr_db=-3.0)
+    policy = make_policy(str(ZOO_MODEL))  # R-MADDPG: a guide actor and a scout actor, each with its memory
+    e = aec.env(config=cfg)
+    e.reset(seed=3)
+    for episode in range(3):
+        pair = _Pair(policy, cfg)
+        (steps, arrived), _ = _play_aec(e, pair)
+        ref = _play_single_game(policy, cfg, 3, episode)
+        assert (steps, arrived) == (int(ref.steps[0]), bool(ref.arrived[0])), episode
+        assert pair.power == pytest.approx(ref.power_sum[0], rel=1e-12)
+        e.reset()
 
 
 def test_aec_plays_the_gymnasium_faces_episodes():
