@@ -43,6 +43,9 @@ def test_bad_and_missing_render_mode():
     assert "\n" not in str(exc.value)
     with pytest.raises(ValueError, match="render_mode"):
         GuideScoutEnv(render_mode="rgb")
+    with warnings.catch_warnings(), pytest.raises(ValueError, match="render_mode"):
+        warnings.simplefilter("ignore")  # Gymnasium warns first, then the env refuses the mode
+        gym.make("effcomm/GuideScout-v0", render_mode="video")
     env = GuideScoutEnv()
     env.reset(seed=0)
     with warnings.catch_warnings():
