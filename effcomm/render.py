@@ -8,7 +8,8 @@ A frame has two panels:
   **ξ window**: the box ``‖x − p⁽ᵗ⁾‖∞ ≤ k/2`` around the scout, i.e. the treasure positions for which
   the scout's next context bit is ξ = 1. It is drawn dashed, and filled green when the treasure is
   inside it (ξ⁽ᵗ⁾ = 1, the bit the scout receives with the next message; with ``context=False`` the
-  scout receives 0 whatever the window shows).
+  scout receives 0 whatever the window shows). An inset zooms on the scout (±1.5 k), in the corner
+  farthest from the scout and the treasure, since the last steps happen within a few pixels.
 * **channel** — the complex plane with the unit circle (|m|² ≤ 1): this step's sent message m⁽ᵗ⁾
   (after the projection onto the unit disk; filled circle), the received m̂⁽ᵗ⁾ (cross), the noise
   between them (a grey segment), and the earlier steps' messages faded.
@@ -96,6 +97,9 @@ class FrameRenderer:
         ax.set_aspect("equal")
         ax.tick_params(labelsize=6)
         self._world_title = ax.text(0.5, 1.02, "", transform=ax.transAxes, ha="center", va="bottom", size=7)
+        # A zoom on the scout (±1.5 k), in the corner of the world panel farthest from the scout and the
+        # treasure: the last steps happen within a few k, a few pixels of the whole world.
+        self._zooms = [self._make_zoom(corner) for corner in ((0, 0), (1, 0), (0, 1), (1, 1))]
 
         ax = self.ax_msg
         sd = float(np.sqrt(config.noise_var / 2.0))
@@ -121,7 +125,7 @@ class FrameRenderer:
             self._path, self._start, self._scout, self._treasure, self._window, self._world_title,
             self._old_sent, self._old_recv, self._link, self._sent, self._recv, self._msg_title,
         ]  # fmt: skip
-        for artist in self._dynamic:
+        for artist in self._dynamic + [z["ax"] for z in self._zooms]:
             artist.set_animated(True)
         self.canvas.draw()
         self._background = self.canvas.copy_from_bbox(self.fig.bbox)
@@ -145,6 +149,7 @@ class FrameRenderer:
         status = "  arrived" if frame.arrived else ""
         head = f"{frame.title}\n" if frame.title else ""
         self._world_title.set_text(f"{head}t = {frame.t}/{c.steps_max}   ξ = {int(xi)}{status}")
+        zoom = self._update_zoom(path, g, xi)
 
         sent = np.asarray(frame.sent, dtype=np.complex128).reshape(-1)
         recv = np.asarray(frame.received, dtype=np.complex128).reshape(-1)
@@ -164,8 +169,46 @@ class FrameRenderer:
         self.canvas.restore_region(self._background)
         for artist in self._dynamic:
             self.fig.draw_artist(artist)
+        self.fig.draw_artist(zoom)
         rgba = np.asarray(self.canvas.buffer_rgba())
         return np.ascontiguousarray(rgba[..., :3])
+
+    def _make_zoom(self, corner: tuple[int, int]) -> dict[str, Any]:
+        from matplotlib.patches import Rectangle
+
+        size, pad = 0.36, 0.02
+        x0 = pad if corner[0] == 0 else 1.0 - pad - size
+        y0 = pad if corner[1] == 0 else 1.0 - pad - size
+        ax = self.ax_world.inset_axes((x0, y0, size, size))
+        ax.set_xticks([])
+        ax.set_yticks([])
+        for spine in ax.spines.values():
+            spine.set_edgecolor("0.4")
+        k, c = self.config.k, self.config
+        ax.add_patch(Rectangle((0, 0), c.height, c.width, fill=False, ec="0.6", lw=0.8))
+        window = Rectangle((0, 0), k, k, fill=True, ls="--", lw=0.9, ec="tab:green", fc="none")
+        ax.add_patch(window)
+        (path,) = ax.plot([], [], ".-", color="tab:blue", lw=0.8, ms=3)
+        (scout,) = ax.plot([], [], "s", color="tab:blue", ms=4)
+        (treasure,) = ax.plot([], [], "*", color="tab:red", ms=9)
+        ax.text(0.03, 0.04, f"zoom ±{1.5 * k:g}", transform=ax.transAxes, size=5, color="0.3")
+        h, w = float(c.height), float(c.width)
+        where = np.array([(x0 + size / 2) * h, (y0 + size / 2) * w])
+        return {"ax": ax, "window": window, "path": path, "scout": scout, "treasure": treasure, "at": where}
+
+    def _update_zoom(self, path: np.ndarray, g: np.ndarray, xi: bool) -> Any:
+        k = self.config.k
+        p = path[-1]
+        zoom = max(self._zooms, key=lambda z: min(np.abs(z["at"] - p).max(), np.abs(z["at"] - g).max()))
+        half = 1.5 * k
+        zoom["ax"].set_xlim(p[0] - half, p[0] + half)
+        zoom["ax"].set_ylim(p[1] - half, p[1] + half)
+        zoom["path"].set_data(path[:, 0], path[:, 1])
+        zoom["scout"].set_data([p[0]], [p[1]])
+        zoom["treasure"].set_data([g[0]], [g[1]])
+        zoom["window"].set_xy((p[0] - k / 2.0, p[1] - k / 2.0))
+        zoom["window"].set_facecolor((0.17, 0.63, 0.17, 0.3) if xi else "none")
+        return zoom["ax"]
 
     def close(self) -> None:
         """Release the figure."""
