@@ -115,10 +115,12 @@ class raw_env(AECEnv[str, np.ndarray, np.ndarray]):  # noqa: N801  (PettingZoo's
         self._game: GuideScoutGame | None = None
         self._stream_seed = 0
         self._next_episode = 0
+        #: Index of the episode being played (in the stream of the last seed), -1 before the first reset.
         self.episode = -1
         self._t = 0
         self._renderer: Any = None
         self._window: Any = None
+        #: ``(steps, arrived)`` once the episode has ended, else None.
         self.outcome: tuple[int, bool] | None = None
 
     def observation_space(self, agent: str) -> spaces.Space[Any]:
