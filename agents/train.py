@@ -26,6 +26,8 @@ from typing import Any
 
 import yaml
 
+from effcomm.cli import add_config_arguments
+
 TRAIN_STREAM_OFFSET = 1_000_000
 EVAL_STREAM_OFFSET = 2_000_000
 #: Stream of the held-out episodes on which a run's final model is evaluated (never the figures' seed 0).
@@ -78,9 +80,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     :param parser: the (sub)parser.
     """
     parser.add_argument("--env-id", default=None, help=f"registered env id (default {DEFAULT_ENV_ID})")
-    parser.add_argument("--snr-db", type=float, default=None, help="SNR in dB (default: the env id's, 0)")
-    parser.add_argument("--steps-max", type=int, default=None, help="episode length (default: env id's, 45)")
-    parser.add_argument("--no-context", action="store_true", help="scout without ξ (the paper's ablation)")
+    add_config_arguments(parser, defaults=False)  # --snr-db, --steps-max, …, --no-context: GuideScoutConfig's
     parser.add_argument("--seed", type=int, default=0, help="seed of torch, numpy, episodes and noise")
     parser.add_argument("--timesteps", "-n", type=int, default=None, help="env steps (default: hyperparams)")
     parser.add_argument("--n-envs", type=int, default=None, help="parallel episodes (default: hyperparams)")
@@ -173,12 +173,16 @@ def learning_rate_schedule(value: Any) -> float | Any:
 
 
 def validate_run(params: dict[str, Any]) -> None:
-    """One-line ``ValueError`` for inconsistent run settings. :param params: resolved hyperparameters."""
-    for key in ("n_timesteps", "n_envs", "eval_episodes", "batch_size", "buffer_size"):
+    """One-line ``ValueError`` for inconsistent settings of the run itself (the algorithm's own are
+    checked once, by :meth:`RMADDPG.validate`, when the model is built — still before anything is written).
+
+    :param params: resolved hyperparameters.
+    """
+    for key in ("n_timesteps", "n_envs", "eval_episodes"):
         value = params.get(key)
         if not isinstance(value, int) or isinstance(value, bool) or value < 1:
             raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
-    for key in ("eval_freq", "checkpoint_freq", "learning_starts", "final_eval_episodes"):
+    for key in ("eval_freq", "checkpoint_freq", "final_eval_episodes"):
         value = params.get(key)
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise ValueError(f"{key} must be an integer >= 0, got {value!r}")
@@ -295,15 +299,13 @@ def run(args: argparse.Namespace) -> int:
     from agents.callbacks import AtomicCheckpointCallback, BatchedEvalCallback, save_atomic
     from agents.loading import load_rmaddpg
     from agents.rmaddpg import RMADDPG
+    from effcomm.envs.config import GuideScoutConfig
     from effcomm.envs.vec_env import GuideScoutVecEnv, config_for_env_id
     from effcomm.io import atomic_write_text
 
-    env_id = args.env_id or ("effcomm/GuideScoutNoContext-v0" if args.no_context else DEFAULT_ENV_ID)
-    overrides: dict[str, Any] = {"snr_db": args.snr_db, "steps_max": args.steps_max}
-    if args.no_context:
-        overrides["context"] = False
-    if args.steps_max is not None and args.steps_max <= 0:
-        raise ValueError(f"steps_max must be an integer >= 1, got {args.steps_max}")
+    no_context = args.context is False
+    env_id = args.env_id or ("effcomm/GuideScoutNoContext-v0" if no_context else DEFAULT_ENV_ID)
+    overrides: dict[str, Any] = {f: getattr(args, f) for f in GuideScoutConfig.__dataclass_fields__}
     config = config_for_env_id(env_id, **overrides)
     params = load_hyperparams(env_id, Path(args.hyperparams_file), list(args.hyperparams))
     if args.timesteps is not None:
@@ -324,12 +326,14 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads)
     env = GuideScoutVecEnv(config, n_envs=n_envs, seed=args.seed, stream_offset=TRAIN_STREAM_OFFSET)
+    stream_start = 0
     if args.resume is not None:
         model = RMADDPG.load(args.resume, env=env, device=args.device)
         model.set_random_seed(args.seed)
         # Continue the training stream where the interrupted run was: every finished episode started a
         # new one, so n_envs + finished episodes have been handed out (the ones running are abandoned).
-        env.start_at(model._episode_num + n_envs)
+        stream_start = model._episode_num + n_envs
+        env.start_at(stream_start)
         # The replay buffer is not saved with a checkpoint: refill it before updating again.
         model.learning_starts = model.num_timesteps + int(params["learning_starts"])
     else:
@@ -354,6 +358,7 @@ def run(args: argparse.Namespace) -> int:
         "hyperparams": params,
         "resume": relative_path(args.resume) if args.resume else None,
         "train_stream_seed": args.seed + TRAIN_STREAM_OFFSET,
+        "train_stream_start": stream_start,
         "eval_stream_seed": args.seed + EVAL_STREAM_OFFSET,
         "heldout_stream_seed": args.seed + HELDOUT_STREAM_OFFSET,
         "command": relative_command(sys.argv),

@@ -6,8 +6,10 @@ Bad input gives one line on stderr (``effcomm: error: …``) and exit code 2, ne
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
+import typing
 from collections.abc import Sequence
 from typing import NoReturn
 
@@ -42,27 +44,38 @@ def _nonneg_int(text: str) -> int:
     return value
 
 
-def _add_game_args(p: argparse.ArgumentParser, steps_default: int | None = 45) -> None:
-    p.add_argument("--snr-db", type=float, default=0.0, help="SNR = 10 log10(1/σ²) in dB (default 0)")
-    if steps_default is not None:
-        p.add_argument(
-            "--steps-max", type=int, default=steps_default, help="episode length limit (default 45)"
-        )
-    p.add_argument("--height", type=int, default=512, help="world height H (grid 0..H; default 512)")
-    p.add_argument("--width", type=int, default=512, help="world width W (default 512)")
-    p.add_argument("--k", type=float, default=32.0, help="max scout step per axis (default 32)")
-    p.add_argument("--no-context", action="store_true", help="hide ξ from the scout (ablation)")
+def add_config_arguments(p: argparse.ArgumentParser, defaults: bool = True) -> None:
+    """One flag per field of :class:`GuideScoutConfig` (``--snr-db``, ``--steps-max``, ``--height``, …,
+    ``--no-context``), with the field's type, default and help: the config is the one place they are
+    written. :param p: the (sub)parser. :param defaults: show the dataclass defaults; False leaves every
+    flag ``None`` when absent (``effcomm train`` then takes the env id's values)."""
+    hints = typing.get_type_hints(GuideScoutConfig)
+    for f in dataclasses.fields(GuideScoutConfig):
+        flag = "--" + f.name.replace("_", "-")
+        text = f.metadata.get("help", f.name)
+        if hints[f.name] is bool:
+            p.add_argument(
+                "--no-" + f.name.replace("_", "-"),
+                dest=f.name,
+                action="store_const",
+                const=False,
+                default=f.default if defaults else None,
+                help=text,
+            )
+            continue
+        choices = typing.get_args(hints[f.name]) or None
+        kind = str if choices else hints[f.name]
+        default = f.default if defaults else None
+        shown = f" (default {f.default})" if defaults else " (default: the env id's)"
+        p.add_argument(flag, type=kind, choices=choices, default=default, help=text + shown)
 
 
-def _config(args: argparse.Namespace) -> GuideScoutConfig:
-    return GuideScoutConfig(
-        height=args.height,
-        width=args.width,
-        k=args.k,
-        steps_max=getattr(args, "steps_max", 45),
-        snr_db=args.snr_db,
-        context=not args.no_context,
-    )
+def config_from_args(args: argparse.Namespace) -> GuideScoutConfig:
+    """The :class:`GuideScoutConfig` the flags of :func:`add_config_arguments` name (validated there).
+
+    :param args: parsed options.
+    """
+    return GuideScoutConfig(**{f.name: getattr(args, f.name) for f in dataclasses.fields(GuideScoutConfig)})
 
 
 def _progress(args: argparse.Namespace) -> bool:
@@ -78,7 +91,7 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     p.add_argument(
         "--policy", required=True, help="hc-mmse, hc-2phase, … (options: name:key=value) or model.zip"
     )
-    _add_game_args(p)
+    add_config_arguments(p)
     p.add_argument("--episodes", type=_positive_int, default=1_000_000, help="episodes (default 1,000,000)")
     p.add_argument("--seed", type=_nonneg_int, default=0, help="seed (default 0)")
     p.add_argument("--json", metavar="FILE", help="also write the result to FILE (atomically)")
@@ -104,7 +117,7 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
 
     p = sub.add_parser("rollout", help="draw one episode as a PNG")
     p.add_argument("--policy", required=True)
-    _add_game_args(p)
+    add_config_arguments(p)
     p.add_argument("--seed", type=_nonneg_int, default=0)
     p.add_argument("--episode", type=_nonneg_int, default=0, help="episode index within the seed")
     p.add_argument(
@@ -116,7 +129,7 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
         "constellations", help="what the guide sends vs g − p, split by ξ = 0 / 1 (PNG; played episodes)"
     )
     p.add_argument("--policy", required=True, help="hc-mmse, hc-2phase, … (name:key=value) or model.zip")
-    _add_game_args(p)
+    add_config_arguments(p)
     p.add_argument("--episodes", type=_positive_int, default=2000, help="episodes to play (default 2000)")
     p.add_argument("--seed", type=_nonneg_int, default=0, help="seed (default 0)")
     p.add_argument("--max-points", type=_positive_int, default=6000, help="messages drawn per panel at most")
@@ -136,7 +149,7 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
 def _cmd_eval(args: argparse.Namespace) -> int:
     from effcomm.evaluation import EvalResult, failure_probability
 
-    config = _config(args)
+    config = config_from_args(args)
     result = failure_probability(
         args.policy,
         config,
@@ -189,7 +202,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     from effcomm.rollout import rollout
 
     out = args.out if args.out is not None or args.gif is not None else "results/rollout.png"
-    trace = rollout(args.policy, _config(args), args.seed, args.episode, out, gif=args.gif)
+    trace = rollout(args.policy, config_from_args(args), args.seed, args.episode, out, gif=args.gif)
     print(json.dumps({"png": out, "gif": args.gif, "arrived": trace.arrived, "steps": trace.steps}))
     return 0
 
@@ -197,7 +210,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 def _cmd_constellations(args: argparse.Namespace) -> int:
     from effcomm.constellations import constellations
 
-    config = _config(args)
+    config = config_from_args(args)
     messages = constellations(
         args.policy, config, args.out, episodes=args.episodes, seed=args.seed, max_points=args.max_points
     )

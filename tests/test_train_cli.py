@@ -76,6 +76,11 @@ def test_run_writes_the_run_folder(tmp_path: Path) -> None:
         (["--hyperparams", "noise_decay"], "KEY=VALUE"),
         (["--snr-db", "100"], "SNR"),
         (["--n-envs", "0"], "n_envs"),
+        (["--hyperparams", "batch_size=0"], "batch_size"),
+        (["--hyperparams", "buffer_size=0"], "buffer_size"),
+        (["--hyperparams", "warm_start={bogus: 1}"], "warm_start"),
+        (["--hyperparams", "warm_start={updates: -2}"], "updates"),
+        (["--steps-max", "-1"], "steps_max"),
     ],
 )
 def test_inconsistent_config_is_refused_before_training(tmp_path: Path, extra: list[str], match: str) -> None:
@@ -119,3 +124,9 @@ def test_ctrl_c_leaves_a_loadable_checkpoint_and_resume_continues(
     resumed = RMADDPG.load(tmp_path / "rmaddpg" / "GuideScoutSmall-v0_2" / "final_model.zip")
     assert resumed.num_timesteps == 960 and resumed._n_updates > model._n_updates
     assert resumed._episode_num >= model._episode_num  # the exploration schedule continues
+    # The training stream continues after the episodes the interrupted run had started.
+    record = yaml.safe_load((tmp_path / "rmaddpg" / "GuideScoutSmall-v0_2" / "config.yml").read_text())
+    assert record["train_stream_start"] == model._episode_num + 16 > 16
+    assert record["resume"].endswith("interrupted_model.zip") and record["command"]
+    first = yaml.safe_load((tmp_path / "rmaddpg" / "GuideScoutSmall-v0_1" / "config.yml").read_text())
+    assert first["train_stream_start"] == 0 and "commit" in first and "dirty" in first

@@ -186,15 +186,15 @@ class RMADDPG(OffPolicyAlgorithm):
         _check(callable(lr) or positive, f"learning_rate must be > 0, got {lr!r}")
         _check(0.0 <= self.gamma <= 1.0, f"gamma must be within [0, 1], got {self.gamma!r}")
         _check(0.0 < self.tau <= 1.0, f"tau must be within (0, 1], got {self.tau!r}")
-        _check(int(self.batch_size) >= 1, f"batch_size must be >= 1, got {self.batch_size!r}")
-        _check(int(self.buffer_size) >= 1, f"buffer_size must be >= 1, got {self.buffer_size!r}")
-        _check(int(self.learning_starts) >= 0, f"learning_starts must be >= 0, got {self.learning_starts!r}")
+        for name, low in (("batch_size", 1), ("buffer_size", 1), ("learning_starts", 0), ("actor_start", 0)):
+            value = getattr(self, name)
+            ok = isinstance(value, int | np.integer) and not isinstance(value, bool) and value >= low
+            _check(ok, f"{name} must be an integer >= {low}, got {value!r}")
         _check(self.gradient_steps >= -1, f"gradient_steps must be >= -1, got {self.gradient_steps!r}")
         _check(self.noise_decay > 0, f"noise_decay (ν) must be > 0, got {self.noise_decay!r}")
         _check(self.noise_scale >= 0, f"noise_scale must be >= 0, got {self.noise_scale!r}")
         _check(self.noise_min >= 0, f"noise_min must be >= 0, got {self.noise_min!r}")
         _check(int(self.policy_delay) >= 1, f"policy_delay must be >= 1, got {self.policy_delay!r}")
-        _check(int(self.actor_start) >= 0, f"actor_start must be >= 0, got {self.actor_start!r}")
         _check(
             self.target_policy_noise >= 0,
             f"target_policy_noise must be >= 0, got {self.target_policy_noise!r}",

@@ -110,17 +110,18 @@ def unrolled_return(
     """
     n, device = g.shape[0], g.device
     k = float(config.k)
+    rows = torch.arange(n, device=device)  # original index of each running episode
     px = torch.full((n,), config.start[0], device=device)
     py = torch.full((n,), config.start[1], device=device)
     hid = policy.initial_hidden(n)
     b1, b2 = hid.b1, hid.b2
-    live = torch.ones(n, device=device)
     total = torch.zeros(n, device=device)
+    arrived_all = torch.zeros(n, dtype=torch.bool, device=device)
     xi = rules.context_bit(rules.linf(g[:, 0] - px, g[:, 1] - py, xp=torch), k, config.context)
     for t in range(config.steps_max):
         p = torch.stack((px, py), dim=1)
         m, b1 = policy.guide(torch.cat((p, g), dim=1), b1)
-        mhat = policy.channel(m, z[t])
+        mhat = policy.channel(m, z[t, rows])
         a, b2 = policy.scout(mhat, torch.cat((p, xi.to(p.dtype).unsqueeze(1)), dim=1), b2)
         px_new = rules.move(px, k * a[:, 0], k, float(config.height), xp=torch)
         py_new = rules.move(py, k * a[:, 1], k, float(config.width), xp=torch)
@@ -129,12 +130,17 @@ def unrolled_return(
         else:
             ux, uy = g[:, 0] - px, g[:, 1] - py
         dist_inf = rules.linf(g[:, 0] - px_new, g[:, 1] - py_new, xp=torch)
-        terminated = rules.arrived(dist_inf)
-        total = total + live * rules.shaping_reward(ux, uy, config.steps_max, terminated, xp=torch)
-        live = live * (~terminated).to(live.dtype)
+        terminated = rules.arrived(dist_inf).detach()
+        total = total.index_add(0, rows, rules.shaping_reward(ux, uy, config.steps_max, terminated, xp=torch))
         xi = rules.context_bit(dist_inf.detach(), k, config.context)
         px, py = px_new, py_new
-    return total, live == 0
+        if bool(terminated.any()):  # arrived episodes end, as in the environment: drop their rows
+            arrived_all[rows[terminated]] = True
+            keep = torch.nonzero(~terminated).squeeze(1)
+            if keep.numel() == 0:
+                break
+            rows, px, py, g, xi, b1, b2 = (x.index_select(0, keep) for x in (rows, px, py, g, xi, b1, b2))
+    return total, arrived_all
 
 
 def warm_start(

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
 from effcomm.channel import noise_variance, validate_snr_db
@@ -32,13 +32,17 @@ class GuideScoutConfig:
         reported as 0).
     """
 
-    height: int = 512
-    width: int = 512
-    k: float = 32.0
-    steps_max: int = 45
-    snr_db: float = 0.0
-    reward_distance: RewardDistance = "after"
-    context: bool = True
+    height: int = field(default=512, metadata={"help": "world height H (grid 0..H)"})
+    width: int = field(default=512, metadata={"help": "world width W (grid 0..W)"})
+    k: float = field(default=32.0, metadata={"help": "maximum scout step per axis"})
+    steps_max: int = field(default=45, metadata={"help": "episode length limit (channel uses)"})
+    snr_db: float = field(default=0.0, metadata={"help": "SNR = 10 log10(1/σ_z²) in dB"})
+    reward_distance: RewardDistance = field(
+        default="after", metadata={"help": "Eq. (11)'s u measured after or before the move"}
+    )
+    context: bool = field(
+        default=True, metadata={"help": "the scout observes ξ (--no-context: the ablation)"}
+    )
 
     def __post_init__(self) -> None:
         for name in ("height", "width", "steps_max"):
