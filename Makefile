@@ -21,9 +21,11 @@ test: $(STAMP)
 curves: $(STAMP)
 	$(BIN)/effcomm curves --out results/curves
 
+# Lint and type checks (CI runs them after the tests, .ci/run); both run even if the first fails.
 lint: $(STAMP)
-	$(BIN)/ruff check effcomm agents tests benchmarks
-	$(BIN)/mypy effcomm agents
+	$(BIN)/ruff check effcomm agents tests benchmarks; r=$$?; \
+	$(BIN)/mypy effcomm agents benchmarks/bench_eval.py benchmarks/bench_search_kernel.py \
+		benchmarks/ablation_search.py || r=1; exit $$r
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_eval.py

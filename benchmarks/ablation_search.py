@@ -19,8 +19,8 @@ import argparse
 import csv
 import sys
 from pathlib import Path
+from typing import Any
 
-import effcomm.heuristics.search  # noqa: F401  (registers hc-search)
 from effcomm.envs import GuideScoutConfig
 from effcomm.evaluation import EvalResult, failure_probability
 
@@ -42,7 +42,7 @@ FIG_SCHEMES = [("HC (2 Phase)", "hc-2phase"), ("HC (Search), all on", "hc-search
 FIG_POINTS = [(-10.0, 45), (-7.5, 45), (2.5, 45), (5.0, 45), (0.0, 50), (-30.0, 45)]
 
 
-def _row(label: str, spec: str, r: EvalResult) -> dict[str, object]:
+def _row(label: str, spec: str, r: EvalResult) -> dict[str, Any]:
     return {
         "scheme": label, "spec": spec, "snr_db": r.snr_db, "steps_max": r.steps_max, "episodes": r.episodes,
         "seed": r.seed, "failures": r.failures, "p_fail": r.p_fail, "ci_lo": r.ci95[0], "ci_hi": r.ci95[1],
@@ -55,7 +55,7 @@ def _fmt(p: float) -> str:
     return "0" if p == 0 else f"{p:.2e}"
 
 
-def markdown(rows: list[dict[str, object]]) -> str:
+def markdown(rows: list[dict[str, Any]]) -> str:
     """One line per (scheme, point): p_fail [CI], failures/episodes, power, seconds."""
     out = ["| scheme | SNR (dB) | steps_max | failures / episodes | p_fail | Wilson 95 % CI | mean |m|² | "
            "max |m|² | seconds |", "|---|---|---|---|---|---|---|---|---|"]
@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> None:
     schemes, points = (FIG_SCHEMES, FIG_POINTS) if args.figs else (SCHEMES, POINTS)
     if args.leave_one_out:
         schemes = LOO_SCHEMES
-    rows: list[dict[str, object]] = []
+    rows: list[dict[str, Any]] = []
     for snr, steps in points:
         cfg = GuideScoutConfig(snr_db=snr, steps_max=steps)
         for label, spec in schemes:

@@ -7,19 +7,21 @@ The guide transmits one complex symbol ``m`` per step; the scout receives
 where ``P`` projects onto the unit disk, enforcing the per-channel-use constraint |m|² ≤ 1, and
 ``SNR = 10·log10(1/σ_z²)`` dB.
 
-There is one definition, :class:`AWGNChannel`, with a numpy face (:meth:`AWGNChannel.apply`) used by
-the environment and the evaluator, and a differentiable torch face (:meth:`AWGNChannel.apply_torch`,
-wrapped as the module :class:`effcomm.torch_channel.AWGNChannelLayer`) whose noise is reparameterised
-(``z = (σ_z/√2)·ε`` with ε a standard normal supplied by the caller or drawn), so gradients flow from
-m̂ back into the transmitter. Complex symbols are plain complex numpy arrays; in torch they are real
-tensors whose last axis is (Re, Im).
+There is one definition, :class:`AWGNChannel`, with a numpy face (:meth:`AWGNChannel.apply`, the
+reference the tests check the environments against; the batched game :mod:`effcomm.envs.game`, which
+the evaluator plays, applies the same :func:`project_unit_disk` and adds the noise of its episode
+streams itself, scaled by :attr:`AWGNChannel.noise_std_per_axis`), and a differentiable torch face
+(:meth:`AWGNChannel.apply_torch`, wrapped as the module :class:`effcomm.torch_channel.AWGNChannelLayer`)
+whose noise is reparameterised (``z = (σ_z/√2)·ε`` with ε a standard normal supplied by the caller or
+drawn), so gradients flow from m̂ back into the transmitter. Complex symbols are plain complex numpy
+arrays; in torch they are real tensors whose last axis is (Re, Im).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -129,11 +131,3 @@ class AWGNChannel:
             eps = torch.randn_like(m)
         return projected + self.noise_std_per_axis * eps
 
-
-def as_complex(x: Any) -> np.ndarray:
-    """Convert a real array with last axis (Re, Im) to complex.
-
-    :param x: real array ``(..., 2)``.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    return x[..., 0] + 1j * x[..., 1]

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-import effcomm.heuristics.search  # noqa: F401  (registers hc-search)
 from effcomm.envs import GuideScoutConfig
 from effcomm.evaluation import EvalResult, failure_probability
 from effcomm.heuristics.search import HeuristicSearch, SearchOptions
@@ -288,3 +287,41 @@ def test_minus_30_db_still_fails():
     # p_fail ≥ 0.8 with 4.5 binomial standard deviations to spare at the boundary.
     assert r.failures / r.episodes >= 0.8 + 4.5 * math.sqrt(0.8 * 0.2 / r.episodes)
     assert r.max_power <= 1.0
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_store_compaction_keeps_the_rows_of_the_kept_episodes(backend):
+    """SearchStore.keep drops the rows of the ended episodes, keeps every other row's fields as they
+    were (rows in no particular order) and renumbers the episodes; both backends' row copies agree."""
+    from effcomm.heuristics.search import make_backend
+    from effcomm.heuristics.search_store import SearchStore
+
+    rng = np.random.default_rng(3)
+    n, size = 50, 7
+    store = SearchStore(n, size, make_backend(backend).move_rows)
+    episodes = rng.permutation(n)[:30]
+    for part in np.split(episodes, [12, 20]):  # three entries, as when episodes enter phase 2
+        new = store.extend(part.size)
+        for f in new:
+            f[...] = rng.integers(-100, 100, size=f.shape).astype(f.dtype)
+        new.wrow[:] = part
+    store.reserve_visit(0, len(store))  # no list is full: nothing changes
+    before = {int(e): [f[q].copy() for f in store.a] for q, e in enumerate(store.a.wrow)}
+    mask = rng.random(n) < 0.5
+    store.keep(mask)
+    renumber = np.cumsum(mask) - 1
+    expected = {int(renumber[e]): rows for e, rows in before.items() if mask[e]}
+    assert sorted(int(e) for e in store.a.wrow) == sorted(expected)
+    for q, e in enumerate(store.a.wrow):
+        fields = zip(StoreArrays._fields, store.a, expected[int(e)], strict=True)
+        for name, f, want in list(fields)[1:]:  # all but wrow, renumbered
+            np.testing.assert_array_equal(f[q], want, err_msg=name)
+
+
+def test_search_options_are_a_validated_dataclass():
+    opts = SearchOptions(split_below="0.6", residual=False)  # type: ignore[arg-type]  (spec strings)
+    assert opts.split_below == 0.6 and not opts.residual and opts.active and opts.two_phase
+    assert not SearchOptions(search=False, residual=False, xi_split=False).active
+    for bad in ({"two_phase": False}, {"gain": "median"}, {"xi_split": "yes"}, {"split_below": "x"}):
+        with pytest.raises(ValueError):
+            SearchOptions(**bad)

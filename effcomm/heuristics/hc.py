@@ -120,9 +120,10 @@ class HeuristicTwoPhase:
         self.config = config
         self.noise_var = config.noise_var
         self.t = 0
-        h, w = float(config.height), float(config.width)
-        self.b2x, self.b2y = np.full(n, h / 2.0), np.full(n, w / 2.0)
-        self.b1x, self.b1y = np.full(n, ((h + 1) ** 2 - 1) / 12.0), np.full(n, ((w + 1) ** 2 - 1) / 12.0)
+        height, width = float(config.height), float(config.width)
+        self.b2x, self.b2y = np.full(n, height / 2.0), np.full(n, width / 2.0)
+        self.b1x = np.full(n, ((height + 1) ** 2 - 1) / 12.0)
+        self.b1y = np.full(n, ((width + 1) ** 2 - 1) / 12.0)
         self.lam = np.zeros(n)
         self.wx, self.wy = np.zeros(n), np.zeros(n)
         self.d_nominal = np.zeros(n)
@@ -225,16 +226,17 @@ class HeuristicTwoPhase:
         self, mux: np.ndarray, muy: np.ndarray, var: np.ndarray, rows: np.ndarray | None
     ) -> None:
         """b₂, b₁ = posterior moments on the grid of the Gaussian likelihood N(μ, var) (for ``rows``)."""
-        h, w = self.config.height, self.config.width
+        height, width = self.config.height, self.config.width
         if rows is not None:
             mux, muy, var = mux[rows], muy[rows], var[rows]
-        if h == w:  # one call for both axes (the posterior's per-call cost is not negligible)
+        if height == width:  # one call for both axes (the posterior's per-call cost is not negligible)
             n = mux.shape[0]
-            mean, variance = grid_gaussian_moments(np.concatenate([mux, muy]), np.concatenate([var, var]), h)
+            both_mu, both_var = np.concatenate([mux, muy]), np.concatenate([var, var])
+            mean, variance = grid_gaussian_moments(both_mu, both_var, height)
             b2x, b2y, b1x, b1y = mean[:n], mean[n:], variance[:n], variance[n:]
         else:
-            b2x, b1x = grid_gaussian_moments(mux, var, h)
-            b2y, b1y = grid_gaussian_moments(muy, var, w)
+            b2x, b1x = grid_gaussian_moments(mux, var, height)
+            b2y, b1y = grid_gaussian_moments(muy, var, width)
         if rows is None:
             self.b2x, self.b2y, self.b1x, self.b1y = b2x, b2y, b1x, b1y
         else:

@@ -327,7 +327,7 @@ def enter_rows(a: StoreArrays, n0: int, rows: np.ndarray, e: Entry, prm: SearchP
     minus their maximum, clamped at -700 (exponentiated afterwards by numpy; the clamped entries end
     below the floor either way), and the empty symbol map; with ``search`` the visited list holds the
     window centre ``(R, R)`` (the episode goes on: ``g ≠ rint(p)``)."""
-    rad, h = prm.radius, prm.half_k
+    rad, half_k = prm.radius, prm.half_k
     for q in range(rows.shape[0]):
         ep = rows[q]
         r = n0 + q
@@ -337,10 +337,10 @@ def enter_rows(a: StoreArrays, n0: int, rows: np.ndarray, e: Entry, prm: SearchP
         a.wrow[r] = ep
         a.ox[r] = o_x
         a.oy[r] = o_y
-        a.sup[r, 0] = max(np.ceil(p_x - h), 0.0) - o_x
-        a.sup[r, 1] = min(np.floor(p_x + h), prm.height) - o_x
-        a.sup[r, 2] = max(np.ceil(p_y - h), 0.0) - o_y
-        a.sup[r, 3] = min(np.floor(p_y + h), prm.width) - o_y
+        a.sup[r, 0] = max(np.ceil(p_x - half_k), 0.0) - o_x
+        a.sup[r, 1] = min(np.floor(p_x + half_k), prm.height) - o_x
+        a.sup[r, 2] = max(np.ceil(p_y - half_k), 0.0) - o_y
+        a.sup[r, 3] = min(np.floor(p_y + half_k), prm.width) - o_y
         hl = -0.5 * la
         _entry_axis(a.Px, r, o_x, e.wx[ep] / la, hl, a.sup[r, 0], a.sup[r, 1])
         _entry_axis(a.Py, r, o_y, e.wy[ep] / la, hl, a.sup[r, 2], a.sup[r, 3])
@@ -449,7 +449,7 @@ def _split(
     ``cum`` and their counts below ``z/2``: the position, the axis and cut, and the score (``inf``: no
     split possible). Written with selects and non-short-circuit tests: these branches are
     unpredictable."""
-    h, k = prm.half_k, prm.k
+    half_k, k = prm.half_k, prm.k
     best = np.inf
     out_x = out_y = out_cut = 0.0
     out_axis = 0
@@ -466,8 +466,8 @@ def _split(
         e = abs(cum[axis, ct] / z - 0.5)
         e = e if hi > lo else np.inf
         at = o_cut + ct
-        cand0 = at - h
-        cand1 = at + 1 + h
+        cand0 = at - half_k
+        cand1 = at + 1 + half_k
         d0 = abs(cand0 - p_cut)
         d1 = abs(cand1 - p_cut)
         d0 = d0 if (cand0 >= 0) & (cand0 <= size_cut) & (d0 <= k) else np.inf
@@ -475,8 +475,8 @@ def _split(
         pick1 = d1 < d0
         pos_cut = cand1 if pick1 else cand0
         dmin = d1 if pick1 else d0
-        lo_c = max(o_oth + hi_o - h, 0.0)
-        hi_c = min(o_oth + lo_o + h, size_oth)
+        lo_c = max(o_oth + hi_o - half_k, 0.0)
+        hi_c = min(o_oth + lo_o + half_k, size_oth)
         pos_oth = _clip(np.rint(p_oth), lo_c, hi_c)
         ok = (dmin < np.inf) & (abs(pos_oth - p_oth) <= k) & (lo_c <= hi_c)
         e = e if ok else np.inf

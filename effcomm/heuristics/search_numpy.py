@@ -79,10 +79,9 @@ def renormalise(a: StoreArrays, floor: float) -> None:
 def xi_update(a: StoreArrays, px: np.ndarray, py: np.ndarray, xi: np.ndarray, half_k: float) -> None:
     """Fold ξ observed at ``p`` into the support intervals (and weights) of store rows ``a``: ξ = 1 cuts
     both axes to the context box; ξ = 0 cuts one axis when the other lies wholly inside the box."""
-    h = half_k
     sup = a.sup
-    bx0, bx1 = np.ceil(px - h) - a.ox, np.floor(px + h) - a.ox  # the box in window indices
-    by0, by1 = np.ceil(py - h) - a.oy, np.floor(py + h) - a.oy
+    bx0, bx1 = np.ceil(px - half_k) - a.ox, np.floor(px + half_k) - a.ox  # the box in window indices
+    by0, by1 = np.ceil(py - half_k) - a.oy, np.floor(py + half_k) - a.oy
     new = sup.copy()
     # ξ = 1: both axes inside the box.
     new[:, 0] = np.where(xi, np.maximum(sup[:, 0], bx0), sup[:, 0])
@@ -185,15 +184,15 @@ class NumpyBackend:
     def enter(self, store: SearchStore, rows: np.ndarray, e: Entry, prm: SearchParams) -> None:
         """New store rows: HC's Gaussian ``N(μ, 1/Λ)`` restricted to the context box just observed."""
         new = store.extend(rows.size)
-        hh, ww, h, rad = prm.height, prm.width, prm.half_k, prm.radius
+        hh, ww, half_k, rad = prm.height, prm.width, prm.half_k, prm.radius
         px, py = e.px[rows], e.py[rows]
         lam = e.lam[rows]
         mux, muy = e.wx[rows] / lam, e.wy[rows] / lam
         ox = np.rint(px) - rad
         oy = np.rint(py) - rad
         sup = np.stack([
-            np.maximum(np.ceil(px - h), 0.0) - ox, np.minimum(np.floor(px + h), hh) - ox,
-            np.maximum(np.ceil(py - h), 0.0) - oy, np.minimum(np.floor(py + h), ww) - oy,
+            np.maximum(np.ceil(px - half_k), 0.0) - ox, np.minimum(np.floor(px + half_k), hh) - ox,
+            np.maximum(np.ceil(py - half_k), 0.0) - oy, np.minimum(np.floor(py + half_k), ww) - oy,
         ], axis=1)
         new.wrow[:] = rows
         new.ox[:], new.oy[:], new.sup[:] = ox, oy, sup
@@ -416,7 +415,7 @@ class NumpyBackend:
         Returns the position, the axis cut (0: x, 1: y), the cut (window index; cells ``≤`` it on one
         side) and whether a split was possible."""
         n = mx.shape[0]
-        h, k = prm.half_k, prm.k
+        half_k, k = prm.half_k, prm.k
         sup = a.sup[pos]
         ox, oy = a.ox[pos], a.oy[pos]
         best = np.full(n, np.inf)
@@ -436,14 +435,15 @@ class NumpyBackend:
             cut = _nearest_cut(c, 0.5 * z, lo, np.maximum(hi - 1, lo))
             e = np.where(hi > lo, np.abs(c[ar, cut] / z - 0.5), np.inf)
             at = o_cut + cut
-            cand = np.stack([at - h, at + 1 + h], axis=1)  # box edge at a (inside: ≤ a) or at a+1 (> a)
+            # box edge at a (inside: ≤ a) or at a+1 (inside: > a)
+            cand = np.stack([at - half_k, at + 1 + half_k], axis=1)
             dist = np.abs(cand - p_cut[:, None])
             dist = np.where((cand >= 0) & (cand <= size_cut) & (dist <= k), dist, np.inf)
             pick = np.argmin(dist, axis=1)
             pos_cut = cand[ar, pick]
             # Other axis: its whole support inside the box, as near the current position as possible.
-            lo_c = np.maximum(o_oth + hi_o - h, 0.0)
-            hi_c = np.minimum(o_oth + lo_o + h, size_oth)
+            lo_c = np.maximum(o_oth + hi_o - half_k, 0.0)
+            hi_c = np.minimum(o_oth + lo_o + half_k, size_oth)
             pos_oth = np.clip(np.rint(p_oth), lo_c, hi_c)
             ok = np.isfinite(dist[ar, pick]) & (np.abs(pos_oth - p_oth) <= k) & (lo_c <= hi_c)
             e = np.where(ok, e, np.inf)
