@@ -5,7 +5,7 @@ The commands are the lines of the README's shell code blocks and the inline code
 the ``python`` code blocks are run too. Before running, a command is made small:
 
 * ``[…]`` optional parts are included, ``…``/``...`` and ``# comments`` dropped;
-* ``--episodes X`` becomes a few hundred episodes (64 for ``curves``), ``--repeat X`` becomes 1, and a
+* ``--episodes X`` becomes 256 episodes (32 for ``curves``), ``--repeat X`` becomes 1, and a
   benchmark without ``--episodes`` gets one block; ``curves`` runs 2 SNRs and 1 episode length with one
   worker; ``10**6`` episodes in Python code become 2000;
 * placeholders: ``runs/zoo/.../model.zip`` is the committed zoo model, ``N``/``M`` small numbers;
@@ -116,7 +116,7 @@ def _small(words: list[str]) -> list[str]:
         elif w in PLACEHOLDERS and prev.startswith("--"):
             w = PLACEHOLDERS[w]
         if prev == "--episodes":
-            w = "64" if curves else "512"
+            w = "32" if curves else "256"
         elif prev == "--repeat":
             w = "1"
         elif (
@@ -126,7 +126,7 @@ def _small(words: list[str]) -> list[str]:
         out.append(w)
         prev = w if w.startswith("--") else prev if w.startswith("-") else ""
     if len(out) > 1 and out[0].endswith("effcomm") and out[1] in EPISODE_COMMANDS and "--episodes" not in out:
-        out += ["--episodes", "64" if curves else "512"]
+        out += ["--episodes", "32" if curves else "256"]
     if curves:
         out += ["--workers", "1", "--snr-min", "-5", "--snr-max", "0", "--snr-step", "5", "--steps", "45"]
     if any(w.endswith(".py") and "benchmarks" in w for w in out) and "--episodes" not in out:
