@@ -9,8 +9,9 @@ from scipy import stats
 from effcomm.allocator import tune_malloc
 from effcomm.envs import GuideScoutConfig
 from effcomm.envs.streams import BLOCK
-from effcomm.evaluation import episode_chunks, failure_probability, run_episodes, wilson_interval
+from effcomm.evaluation import episode_chunks, failure_probability, wilson_interval
 from effcomm.policies import make_policy
+from effcomm.runner import run_episodes
 
 CFG = GuideScoutConfig(snr_db=-4.0, steps_max=30)
 
@@ -152,3 +153,22 @@ def test_workers_need_a_spec():
 
     with pytest.raises(ValueError, match="spec"):
         failure_probability(HeuristicTwoPhase(), CFG, 10, workers=2)
+
+
+def test_on_chunk_hooks_get_every_chunk_and_change_no_result():
+    ranges, steps = [], [0]
+
+    def on_chunk(start, stop):
+        ranges.append((start, stop))
+
+        def hook(game, policy, m, a):
+            steps[0] += game.n_live
+
+        return hook
+
+    a = failure_probability("hc-2phase", CFG, 10000, seed=5, chunk_size=4096, on_chunk=on_chunk)
+    assert ranges == list(episode_chunks(10000, 4096))
+    assert _fields(a) == _fields(failure_probability("hc-2phase", CFG, 10000, seed=5))
+    assert steps[0] > 0
+    with pytest.raises(ValueError, match="on_chunk"):
+        failure_probability("hc-2phase", CFG, 10000, seed=5, workers=2, on_chunk=on_chunk)

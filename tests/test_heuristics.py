@@ -8,9 +8,10 @@ import pytest
 from effcomm.channel import AWGNChannel
 from effcomm.envs import GuideObservation, GuideScoutConfig, GuideScoutEnv, GuideScoutGame, ScoutObservation
 from effcomm.envs.streams import ArrayNoise
-from effcomm.evaluation import EvalResult, failure_probability, run_episodes
+from effcomm.evaluation import EvalResult, failure_probability
 from effcomm.heuristics import HCOptions, HeuristicMMSE, HeuristicTwoPhase
 from effcomm.policies import make_policy
+from effcomm.runner import run_episodes
 
 Z = 4.5  # two-sided tolerance in binomial standard deviations
 
