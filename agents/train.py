@@ -61,6 +61,7 @@ RUN_KEYS = {
     "checkpoint_freq",
     "final_eval_episodes",
     "warm_start",
+    "warm_start_eval_every",
 }
 
 
@@ -178,11 +179,15 @@ def validate_run(params: dict[str, Any]) -> None:
 
     :param params: resolved hyperparameters.
     """
-    for key in ("n_timesteps", "n_envs", "eval_episodes"):
+    for key in ("n_envs", "eval_episodes"):
         value = params.get(key)
         if not isinstance(value, int) or isinstance(value, bool) or value < 1:
             raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
-    for key in ("eval_freq", "checkpoint_freq", "final_eval_episodes"):
+    steps = params.get("n_timesteps")
+    low = 0 if warm_start_options(params).updates > 0 else 1  # a warm start alone is a run too
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < low:
+        raise ValueError(f"n_timesteps must be an integer >= {low}, got {steps!r}")
+    for key in ("eval_freq", "checkpoint_freq", "final_eval_episodes", "warm_start_eval_every"):
         value = params.get(key)
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise ValueError(f"{key} must be an integer >= 0, got {value!r}")
@@ -224,7 +229,7 @@ def relative_command(argv: list[str]) -> str:
     words = [Path(argv[0]).name if argv else "effcomm", *argv[1:]]
     if words[0] in ("train.py", "__main__.py"):
         words[0] = "python -m agents.train"
-    return " ".join(shlex.quote(w.replace(root, "")) for w in words)
+    return " ".join([words[0], *(shlex.quote(w.replace(root, "")) for w in words[1:])])
 
 
 def provenance() -> dict[str, Any]:
@@ -243,7 +248,8 @@ def provenance() -> dict[str, Any]:
 
     commit = git("rev-parse", "HEAD")
     status = git("status", "--porcelain", "--untracked-files=no", "--", "effcomm", "agents", "pyproject.toml")
-    return {"commit": commit, "dirty": None if status is None else bool(status)}
+    dirty = None if status is None else [line[3:] for line in status.splitlines()]
+    return {"commit": commit, "dirty": None if dirty is None else bool(dirty), "dirty_files": dirty or []}
 
 
 def env_name(env_id: str) -> str:
@@ -399,15 +405,24 @@ def run(args: argparse.Namespace) -> int:
     remaining = int(params["n_timesteps"]) - (model.num_timesteps if args.resume is not None else 0)
     try:
         if args.resume is None and warm.updates > 0:
-            record["warm_start"] = run_warm_start(model, config, warm, args, int(params["eval_episodes"]))
+            record["warm_start"] = run_warm_start(
+                model,
+                config,
+                warm,
+                args,
+                int(params["eval_episodes"]),
+                int(params["warm_start_eval_every"]),
+                run_dir,
+            )
             atomic_write_text(run_dir / "config.yml", yaml.safe_dump(record, sort_keys=False))
-        model.learn(
-            total_timesteps=max(remaining, 0),
-            callback=callbacks,
-            tb_log_name="tb",
-            reset_num_timesteps=args.resume is None,
-            progress_bar=args.progress,
-        )
+        if remaining > 0:
+            model.learn(
+                total_timesteps=remaining,
+                callback=callbacks,
+                tb_log_name="tb",
+                reset_num_timesteps=args.resume is None,
+                progress_bar=args.progress,
+            )
         final = save_atomic(model, run_dir / "final_model.zip")
     except KeyboardInterrupt:
         final = save_atomic(model, run_dir / "interrupted_model.zip")
@@ -438,25 +453,75 @@ def run(args: argparse.Namespace) -> int:
     return status
 
 
-def run_warm_start(model: Any, config: Any, options: Any, args: argparse.Namespace, n_eval: int) -> dict:
-    """Warm-start the actors (:mod:`agents.rmaddpg.warmstart`) and evaluate them once on the in-training
-    evaluation set (stream ``seed + EVAL_STREAM_OFFSET``).
+def run_warm_start(
+    model: Any,
+    config: Any,
+    options: Any,
+    args: argparse.Namespace,
+    n_eval: int,
+    eval_every: int,
+    run_dir: Path,
+) -> dict:
+    """Warm-start the actors (:mod:`agents.rmaddpg.warmstart`), evaluating them every ``eval_every`` updates
+    and at the end on the in-training evaluation set (stream ``seed + EVAL_STREAM_OFFSET``), one row each in
+    ``warm_start_evaluations.csv``.
 
     :param model: the new model. :param config: the game. :param options: the warm start's options.
-    :param args: the run's options. :param n_eval: evaluation episodes.
+    :param args: the run's options. :param n_eval: evaluation episodes. :param eval_every: updates between
+        evaluations (0: only at the end). :param run_dir: the run folder.
     """
+    import csv
+
     from agents.loading import RMADDPGBatchedPolicy, play_episodes
     from agents.rmaddpg.warmstart import warm_start
 
-    def log(update: int, summary: dict[str, float]) -> None:
+    csv_path = run_dir / "warm_start_evaluations.csv"
+
+    def evaluate(update: int, summary: dict[str, Any]) -> dict[str, Any]:
+        start = time.perf_counter()
+        result = play_episodes(
+            RMADDPGBatchedPolicy(model.policy), config, n_eval, args.seed + EVAL_STREAM_OFFSET
+        )
+        model.policy.set_training_mode(True)
+        row = {
+            "warm_updates": update,
+            "wall_seconds": summary.get("seconds"),
+            "batch_return": summary.get("return"),
+            **{k: v for k, v in result.to_dict().items() if k != "ci95"},
+            "ci95_low": result.ci95[0],
+            "ci95_high": result.ci95[1],
+            "eval_seconds": round(time.perf_counter() - start, 2),
+        }
+        new = not csv_path.exists()
+        with csv_path.open("a", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(row))
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+        if args.verbose >= 1:
+            print(
+                f"warm start eval @ {update}: p_fail {row['p_fail']:.4g} "
+                f"[{row['ci95_low']:.3g}, {row['ci95_high']:.3g}]",
+                flush=True,
+            )
+        return row
+
+    def log(update: int, summary: dict[str, Any]) -> None:
         if args.verbose >= 1:
             print(f"warm start {update}/{options.updates}: {summary}", flush=True)
+        if eval_every and update % eval_every == 0 and update < options.updates:
+            evaluate(update, summary)
 
-    summary = warm_start(model.policy, config, options, seed=args.seed + WARM_START_SEED_OFFSET, log=log)
-    result = play_episodes(RMADDPGBatchedPolicy(model.policy), config, n_eval, args.seed + EVAL_STREAM_OFFSET)
-    summary.update(eval_episodes=n_eval, eval_p_fail=result.p_fail)
-    if args.verbose >= 1:
-        print(f"warm start done: {summary}", flush=True)
+    summary = warm_start(
+        model.policy,
+        config,
+        options,
+        seed=args.seed + WARM_START_SEED_OFFSET,
+        log=log,
+        log_every=eval_every or 50,
+    )
+    row = evaluate(options.updates, summary)
+    summary.update(eval_episodes=n_eval, eval_p_fail=row["p_fail"])
     return summary
 
 
