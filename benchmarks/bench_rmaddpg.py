@@ -1,6 +1,6 @@
-"""R-MADDPG speed on this machine: one update against SB3 TD3's, env and rollout throughput, evaluation time.
+"""R-MADDPG speed on this machine: one update against SB3 TD3's, env and rollout speed, evaluation time.
 
-Run: ``.venv/bin/python benchmarks/bench_rmaddpg.py [--threads 1] [--batch-size 1024] [--repeat 5] [--json F]``.
+Run: ``.venv/bin/python benchmarks/bench_rmaddpg.py [--threads 1] [--batch-size 1024] [--repeat 5]``.
 
 Everything is timed in one process, interleaved over ``--repeat`` rounds, and the best round of each is
 reported (the development machine is a shared 2-core VM whose speed drifts), with a calibration of the
@@ -13,8 +13,8 @@ machine's speed (:func:`calibration_s` of ``bench_eval.py``):
   the ratios to TD3 are the target of issue 9 (≤ 1.5×);
 * ``env steps/s`` — :class:`~effcomm.envs.vec_env.GuideScoutVecEnv` (32 episodes) with random actions;
 * ``rollout steps/s`` — R-MADDPG's data collection (joint actor + critic memory + replay insert);
-* with ``--eval-episodes N`` (0 to skip): evaluating a checkpoint decentrally on N episodes against HC (2 Phase)
-  on the same episodes (``effcomm eval``'s evaluator, ``--workers`` processes).
+* with ``--eval-episodes N`` (0 to skip): evaluating a checkpoint decentrally on N episodes against
+  HC (2 Phase) on the same episodes (``effcomm eval``'s evaluator, ``--workers`` processes).
 """
 
 from __future__ import annotations

@@ -70,7 +70,8 @@ def test_one_checkpoint_is_right_at_any_snr_through_sb3_loops(snr_db: float) -> 
         model, model.get_env(), n_eval_episodes=n, deterministic=True, return_episode_rewards=True
     )
     # An episode that arrived ends before steps_max (the arrival step itself counts).
-    failures = sum(int(length >= config.steps_max and reward < 5.0) for reward, length in zip(rewards, lengths))
+    pairs = zip(rewards, lengths, strict=True)
+    failures = sum(int(length >= config.steps_max and reward < 5.0) for reward, length in pairs)
     binomial_close(failures, n, truth.failures, n)
     if snr_db == -30.0:
         assert truth.p_fail > 0.9 and loop / n > 0.9  # was 0.4 % through predict before the env owned σ

@@ -188,7 +188,7 @@ class RMADDPG(OffPolicyAlgorithm):
         _check(0.0 < self.tau <= 1.0, f"tau must be within (0, 1], got {self.tau!r}")
         for name, low in (("batch_size", 1), ("buffer_size", 1), ("learning_starts", 0), ("actor_start", 0)):
             value = getattr(self, name)
-            ok = isinstance(value, int | np.integer) and not isinstance(value, bool) and value >= low
+            ok = isinstance(value, int | np.integer) and not isinstance(value, bool) and bool(value >= low)
             _check(ok, f"{name} must be an integer >= {low}, got {value!r}")
         _check(self.gradient_steps >= -1, f"gradient_steps must be >= -1, got {self.gradient_steps!r}")
         _check(self.noise_decay > 0, f"noise_decay (ν) must be > 0, got {self.noise_decay!r}")

@@ -83,6 +83,7 @@ class GuideScoutVecEnv(VecEnv):
         self.next_episode = 0
         self._block: tuple[int, np.ndarray] | None = None
         self._actions: np.ndarray | None = None
+        self._resume_at: int | None = None
 
     # -- episodes -------------------------------------------------------------------------------
     def _treasure(self, index: int) -> np.ndarray:
@@ -132,9 +133,8 @@ class GuideScoutVecEnv(VecEnv):
             self._stream_seed = int(self._seeds[0]) + self.stream_offset
             self.next_episode = 0
             self._block = None
-        resume = getattr(self, "_resume_at", None)
-        if resume is not None:
-            self.next_episode = resume
+        if self._resume_at is not None:
+            self.next_episode = self._resume_at
             self._resume_at = None
         self._reset_seeds()
         self._reset_options()
