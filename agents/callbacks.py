@@ -1,4 +1,10 @@
-"""Training callbacks: atomic checkpoints and a periodic batched, decentralized evaluation of p_fail."""
+"""Training callbacks: atomic checkpoints and a periodic batched, decentralized evaluation of p_fail.
+
+At each evaluation :class:`BatchedEvalCallback` also logs, to TensorBoard only, P_fail's Wilson interval and
+two small pictures of the current policy (:class:`EvalImages`): the guide's constellation split by ξ and
+coloured by the phase of g − p (the data of :func:`effcomm.constellations.collect_messages`), and one
+evaluation episode drawn by :class:`effcomm.render.FrameRenderer`.
+"""
 
 from __future__ import annotations
 
@@ -9,8 +15,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.logger import Image
 
 from agents.loading import RMADDPGBatchedPolicy, play_episodes
 from effcomm.envs.config import GuideScoutConfig
@@ -43,12 +51,180 @@ class AtomicCheckpointCallback(CheckpointCallback):
         return True
 
 
+#: Output formats an image is not written to (SB3 writes images to TensorBoard only).
+IMAGE_EXCLUDE = ("stdout", "log", "json", "csv")
+
+
+class EvalImages:
+    """Two small RGB pictures of a policy for TensorBoard, drawn on canvases laid out once (blitting).
+
+    * :meth:`constellation`: the guide's messages on the complex plane over ``episodes`` played episodes
+      (:func:`effcomm.constellations.collect_messages`: episodes ``0 … episodes-1`` of ``seed``), one panel
+      per context bit ξ = 0 / 1, each message coloured by the direction (phase) of u = g − p the guide
+      saw — the top row of ``effcomm constellations``' figure. That figure's constrained layout costs about
+      a second per call; this one is laid out once and redrawn in tens of milliseconds.
+    * :meth:`rollout`: the last frame of one episode (:class:`effcomm.render.FrameRenderer` via
+      :func:`effcomm.render.trace_frames`): the scout's path, the treasure, the ξ window and the messages.
+      The episode is episode 0 of a one-episode run of ``seed`` (played by the evaluator's loop,
+      :func:`effcomm.runner.run_episodes`; its channel noise is not that of the evaluator's episode 0 of a
+      longer run, see :func:`effcomm.rollout.trace_episode`, which plays a whole block for that).
+
+    :param config: the game.
+    :param seed: episode stream (the in-training evaluation set's).
+    :param episodes: episodes played for the constellation.
+    :param max_points: messages drawn per panel at most (a seeded random subset).
+    :param size: pixel size ``(width, height)`` of each picture.
+    """
+
+    def __init__(
+        self,
+        config: GuideScoutConfig,
+        seed: int,
+        episodes: int = 128,
+        max_points: int = 1500,
+        size: tuple[int, int] = (480, 240),
+    ) -> None:
+        if episodes < 1 or max_points < 1:
+            raise ValueError(f"episodes and max_points must be >= 1, got {episodes}, {max_points}")
+        self.config = config
+        self.seed = seed
+        self.episodes = episodes
+        self.max_points = max_points
+        self.size = size
+        self._constellation: dict[str, Any] | None = None
+        self._frames: Any = None
+
+    def _constellation_canvas(self) -> dict[str, Any]:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        from matplotlib.patches import Circle
+
+        dpi = 80
+        fig = Figure(figsize=(self.size[0] / dpi, self.size[1] / dpi), dpi=dpi)
+        canvas = FigureCanvasAgg(fig)
+        axes = fig.subplots(1, 2, sharex=True, sharey=True)
+        fig.subplots_adjust(left=0.08, right=0.86, bottom=0.12, top=0.84, wspace=0.12)
+        scatters, titles = [], []
+        for col, ax in enumerate(axes):
+            ax.add_patch(Circle((0.0, 0.0), 1.0, fill=False, ls=":", ec="k", lw=0.8))
+            ax.axhline(0.0, color="0.85", lw=0.5)
+            ax.axvline(0.0, color="0.85", lw=0.5)
+            sc = ax.scatter(
+                np.zeros(0), np.zeros(0), c=np.zeros(0), cmap="twilight", vmin=-np.pi, vmax=np.pi, s=3, lw=0
+            )
+            ax.set_xlim(-1.1, 1.1)
+            ax.set_ylim(-1.1, 1.1)
+            ax.set_aspect("equal")
+            ax.tick_params(labelsize=6)
+            ax.set_xlabel("Re m", fontsize=7)
+            if col == 0:
+                ax.set_ylabel("Im m", fontsize=7)
+            title = ax.text(0.5, 1.02, "", transform=ax.transAxes, ha="center", va="bottom", size=7)
+            scatters.append(sc)
+            titles.append(title)
+        cax = fig.add_axes((0.88, 0.12, 0.025, 0.72))
+        cb = fig.colorbar(scatters[0], cax=cax)
+        cb.set_label("phase of g − p (rad)", fontsize=6)
+        cb.ax.tick_params(labelsize=6)
+        head = fig.text(0.5, 0.985, "", ha="center", va="top", size=7)
+        dynamic = [*scatters, *titles, head]
+        for artist in dynamic:
+            artist.set_animated(True)
+        canvas.draw()
+        return {
+            "fig": fig,
+            "canvas": canvas,
+            "scatters": scatters,
+            "titles": titles,
+            "head": head,
+            "dynamic": dynamic,
+            "background": canvas.copy_from_bbox(fig.bbox),
+        }
+
+    def constellation(self, policy: Any, label: str = "") -> np.ndarray:
+        """The guide's constellation of ``policy`` as an ``(H, W, 3) uint8`` array.
+
+        :param policy: a :class:`~effcomm.policies.BatchedPolicy` (e.g. the training model's actors).
+        :param label: text above the panels (e.g. the training step).
+        """
+        from effcomm.constellations import collect_messages
+
+        messages = collect_messages(policy, self.config, self.episodes, self.seed)
+        if self._constellation is None:
+            self._constellation = self._constellation_canvas()
+        c = self._constellation
+        rng = np.random.default_rng(self.seed)
+        angle = np.arctan2(messages.uy, messages.ux)
+        power = messages.m.real**2 + messages.m.imag**2
+        for value, sc, title in zip((False, True), c["scatters"], c["titles"], strict=True):
+            idx = np.flatnonzero(messages.xi == value)
+            shown = rng.permutation(idx)[: self.max_points]
+            sc.set_offsets(np.column_stack([messages.m.real[shown], messages.m.imag[shown]]).reshape(-1, 2))
+            sc.set_array(angle[shown])
+            mean_p = f", mean |m|² {power[idx].mean():.2f}" if idx.size else ""
+            title.set_text(f"ξ = {int(value)}: {idx.size} messages{mean_p}")
+        snr = f"SNR {self.config.snr_db:g} dB, {self.episodes} episodes"
+        c["head"].set_text(f"guide's messages {label} ({snr})" if label else f"guide's messages ({snr})")
+        return self._blit(c)
+
+    @staticmethod
+    def _blit(c: dict[str, Any]) -> np.ndarray:
+        c["canvas"].restore_region(c["background"])
+        for artist in c["dynamic"]:
+            c["fig"].draw_artist(artist)
+        return np.ascontiguousarray(np.asarray(c["canvas"].buffer_rgba())[..., :3])
+
+    def rollout(self, policy: Any, label: str = "") -> np.ndarray:
+        """The last frame of one episode played by ``policy``, ``(H, W, 3) uint8``.
+
+        :param policy: a :class:`~effcomm.policies.BatchedPolicy`.
+        :param label: frame title.
+        """
+        from effcomm.channel import project_unit_disk
+        from effcomm.render import FrameRenderer, trace_frames
+        from effcomm.rollout import Trace
+        from effcomm.runner import run_episodes
+
+        config = self.config
+        trace = Trace(treasure=np.zeros(2), start=np.asarray(config.start, dtype=np.float64))
+
+        def record(game: Any, _policy: Any, m: np.ndarray, _a: Any) -> None:
+            if game.ids.size == 0 or game.ids[0] != 0 or not game.live[0]:
+                return
+            trace.treasure = np.array([game.gx[0], game.gy[0]], dtype=np.float64)
+            trace.positions.append(np.array([game.px[0], game.py[0]], dtype=np.float64))
+            trace.messages.append(complex(project_unit_disk(np.asarray(m[0:1]))[0]))
+            trace.received.append(complex(game.mhat[0]))
+            trace.xi.append(bool(game.xi[0]))
+
+        outcomes = run_episodes(policy, config, self.seed, 0, 1, on_step=record)
+        trace.arrived = bool(outcomes.arrived[0])
+        trace.steps = len(trace.positions)
+        if self._frames is None:
+            self._frames = FrameRenderer(config, size=self.size)
+        result = "arrived" if trace.arrived else "failed"
+        title = f"one episode {label}: {result}" if label else f"one episode: {result}"
+        return self._frames.draw(trace_frames(trace, title=title)[-1])
+
+    def close(self) -> None:
+        """Release the figures."""
+        if self._constellation is not None:
+            self._constellation["fig"].clear()
+            self._constellation = None
+        if self._frames is not None:
+            self._frames.close()
+            self._frames = None
+
+
 class BatchedEvalCallback(BaseCallback):
     """Every ``eval_freq`` vector steps, evaluate the guide and scout decentrally on a fixed episode set.
 
-    Logs ``eval/p_fail``, ``eval/median_final_distance``, ``eval/frac_reached_xi`` and ``eval/mean_steps``,
-    appends a row to ``evaluations.csv`` and keeps ``best_model.zip`` (lowest p_fail; ties broken by the
-    median final distance) with ``best_model.json``.
+    Logs ``eval/p_fail`` with its Wilson 95 % interval (``eval/p_fail_ci_low``, ``eval/p_fail_ci_high``),
+    ``eval/median_final_distance``, ``eval/frac_reached_xi`` and ``eval/mean_steps``, appends a row to
+    ``evaluations.csv`` and keeps ``best_model.zip`` (lowest p_fail; ties broken by the median final
+    distance) with ``best_model.json``. With ``images`` it also logs two pictures to TensorBoard only
+    (:class:`EvalImages`): ``eval/constellation`` and ``eval/rollout``, and their cost
+    ``eval/image_seconds`` (a few hundred milliseconds at most; not part of the row's ``seconds``).
 
     :param config: the game to evaluate on.
     :param n_episodes: size of the fixed evaluation set.
@@ -56,6 +232,8 @@ class BatchedEvalCallback(BaseCallback):
     :param eval_freq: evaluate every this many calls (vector steps).
     :param log_dir: where ``best_model.zip``, ``best_model.json`` and ``evaluations.csv`` go.
     :param verbose: print each evaluation if >= 1.
+    :param images: log the constellation and rollout pictures at each evaluation.
+    :param image_episodes: episodes played for the constellation picture.
     """
 
     def __init__(
@@ -66,6 +244,8 @@ class BatchedEvalCallback(BaseCallback):
         eval_freq: int,
         log_dir: str | Path,
         verbose: int = 0,
+        images: bool = True,
+        image_episodes: int = 128,
     ) -> None:
         super().__init__(verbose)
         self.config = config
@@ -75,6 +255,7 @@ class BatchedEvalCallback(BaseCallback):
         self.log_dir = Path(log_dir)
         self.best: tuple[float, float] | None = None
         self.last: dict[str, Any] = {}
+        self.images = EvalImages(config, seed, episodes=image_episodes) if images else None
 
     def _init_callback(self) -> None:
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -102,7 +283,29 @@ class BatchedEvalCallback(BaseCallback):
         }
         for key in ("p_fail", "median_final_distance", "frac_reached_xi", "mean_steps"):
             self.logger.record(f"eval/{key}", row[key])
+        self.logger.record("eval/p_fail_ci_low", row["ci95_low"])
+        self.logger.record("eval/p_fail_ci_high", row["ci95_high"])
+        if self.images is not None:
+            self.record_images(policy)
         return row
+
+    def record_images(self, policy: Any) -> None:
+        """Log the constellation and rollout pictures of ``policy`` (TensorBoard only).
+
+        :param policy: the model's :class:`~agents.rmaddpg.policies.RMADDPGPolicy`.
+        """
+        assert self.images is not None
+        start = time.perf_counter()
+        label = f"@ {self.num_timesteps} steps"
+        constellation = self.images.constellation(RMADDPGBatchedPolicy(policy), label)
+        rollout = self.images.rollout(RMADDPGBatchedPolicy(policy), label)
+        self.logger.record("eval/constellation", Image(constellation, "HWC"), exclude=IMAGE_EXCLUDE)
+        self.logger.record("eval/rollout", Image(rollout, "HWC"), exclude=IMAGE_EXCLUDE)
+        self.logger.record("eval/image_seconds", time.perf_counter() - start, exclude=("stdout", "log"))
+
+    def _on_training_end(self) -> None:
+        if self.images is not None:
+            self.images.close()
 
     def _on_step(self) -> bool:
         if self.eval_freq <= 0 or self.n_calls % self.eval_freq != 0:

@@ -416,6 +416,10 @@ def run(args: argparse.Namespace) -> int:
             )
             atomic_write_text(run_dir / "config.yml", yaml.safe_dump(record, sort_keys=False))
         if remaining > 0:
+            if args.progress:  # SB3's bar is tqdm.rich, which warns "rich is experimental/alpha" each run
+                import warnings
+
+                warnings.filterwarnings("ignore", message="rich is experimental")
             model.learn(
                 total_timesteps=remaining,
                 callback=callbacks,

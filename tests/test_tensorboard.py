@@ -1,0 +1,108 @@
+"""TensorBoard during training: P_fail's Wilson interval, the constellation and rollout pictures at each
+evaluation (``BatchedEvalCallback``), switchable, with the row and CSV columns unchanged; ``--progress``."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+from stable_baselines3.common.logger import configure
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from agents import train
+from agents.callbacks import BatchedEvalCallback, EvalImages
+from agents.loading import RMADDPGBatchedPolicy
+from agents.rmaddpg import RMADDPG
+from effcomm.envs.vec_env import GuideScoutVecEnv, config_for_env_id
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+ENV_ID = "effcomm/GuideScoutSmall-v0"
+CSV_COLUMNS = [
+    "timesteps", "updates", "train_episodes", "episodes", "failures", "p_fail", "mean_steps",
+    "median_final_distance", "frac_reached_xi", "ci95_low", "ci95_high", "seconds", "wall",
+]  # fmt: skip
+IMAGE_TAGS = {"eval/constellation", "eval/rollout"}
+
+
+def events(folder: Path) -> EventAccumulator:
+    acc = EventAccumulator(str(folder), size_guidance={"scalars": 0, "images": 0})
+    acc.Reload()
+    return acc
+
+
+def tiny_model(n_envs: int = 4) -> RMADDPG:
+    config = config_for_env_id(ENV_ID)
+    env = GuideScoutVecEnv(config, n_envs=n_envs, seed=0)
+    return RMADDPG("MultiInputPolicy", env, seed=0, learning_starts=64, buffer_size=512, batch_size=32)
+
+
+def test_training_logs_the_interval_and_the_pictures(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    argv = ["--env-id", ENV_ID, "--timesteps", "256", "--n-envs", "4", "--run-dir", str(run_dir), "-P"]
+    overrides = ["learning_starts=64", "batch_size=32", "buffer_size=2048", "eval_freq=128"]
+    overrides += ["eval_episodes=64", "checkpoint_freq=0", "final_eval_episodes=0"]
+    assert train.main([*argv, "--verbose", "0", "--hyperparams", *overrides]) == 0
+    (tb,) = {p.parent for p in run_dir.rglob("events.out.tfevents.*")}
+    acc = events(tb)
+    assert IMAGE_TAGS <= set(acc.Tags()["images"])
+    for tag in IMAGE_TAGS:
+        images = acc.Images(tag)
+        assert [i.step for i in images] == [128, 256]
+        assert all((i.width, i.height) == (480, 240) for i in images)
+        assert all(len(i.encoded_image_string) < 200_000 for i in images)  # small PNGs
+    with (run_dir / "evaluations.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert list(rows[0]) == CSV_COLUMNS  # the table is unchanged
+    low, mid, high = (acc.Scalars(f"eval/{k}") for k in ("p_fail_ci_low", "p_fail", "p_fail_ci_high"))
+    for lo, p, hi, row in zip(low, mid, high, rows, strict=True):
+        assert lo.step == p.step == hi.step == int(row["timesteps"])
+        assert lo.value <= p.value <= hi.value
+        assert lo.value == pytest.approx(float(row["ci95_low"]), rel=1e-6)
+        assert hi.value == pytest.approx(float(row["ci95_high"]), rel=1e-6)
+    assert all(e.value < 30.0 for e in acc.Scalars("eval/image_seconds"))  # loose: a shared 2-core machine
+
+
+@pytest.mark.parametrize("images", [False, True])
+def test_pictures_are_switchable_and_leave_the_row_alone(images: bool, tmp_path: Path) -> None:
+    model = tiny_model()
+    model.set_logger(configure(str(tmp_path / "tb"), ["tensorboard", "csv"]))
+    config = config_for_env_id(ENV_ID)
+    callback = BatchedEvalCallback(config, 64, seed=7, eval_freq=1, log_dir=tmp_path, images=images)
+    callback.init_callback(model)
+    row = callback.evaluate_and_record()
+    model.logger.dump(0)
+    assert list(row) == CSV_COLUMNS
+    acc = events(tmp_path / "tb")
+    assert (IMAGE_TAGS <= set(acc.Tags()["images"])) is images
+    assert {"eval/p_fail_ci_low", "eval/p_fail_ci_high"} <= set(acc.Tags()["scalars"])
+    progress = (tmp_path / "tb" / "progress.csv").read_text().splitlines()[0].split(",")
+    assert "eval/p_fail" in progress and not IMAGE_TAGS & set(progress)  # images go to TensorBoard only
+    # The row is the same whether pictures are drawn or not (the evaluation set is fixed by the seed).
+    again = BatchedEvalCallback(config, 64, seed=7, eval_freq=1, log_dir=tmp_path / "b", images=not images)
+    again.init_callback(model)
+    other = again.evaluate()
+    assert {k: v for k, v in other.items() if k not in ("seconds", "wall")} == {
+        k: v for k, v in row.items() if k not in ("seconds", "wall")
+    }
+
+
+def test_pictures_are_small_seeded_arrays() -> None:
+    model = tiny_model()
+    model.policy.set_training_mode(False)
+    pictures = EvalImages(config_for_env_id(ENV_ID), seed=3, episodes=32)
+    first = [pictures.constellation(RMADDPGBatchedPolicy(model.policy), "@ 0 steps")]
+    first.append(pictures.rollout(RMADDPGBatchedPolicy(model.policy), "@ 0 steps"))
+    second = [pictures.constellation(RMADDPGBatchedPolicy(model.policy), "@ 0 steps")]
+    second.append(pictures.rollout(RMADDPGBatchedPolicy(model.policy), "@ 0 steps"))
+    pictures.close()
+    for a, b in zip(first, second, strict=True):
+        assert a.shape == (240, 480, 3) and a.dtype == np.uint8 and a.std() > 0
+        np.testing.assert_array_equal(a, b)  # same policy, same episodes: the same picture
+
+
+def test_eval_images_refuse_bad_sizes() -> None:
+    with pytest.raises(ValueError, match="episodes and max_points must be >= 1"):
+        EvalImages(config_for_env_id(ENV_ID), seed=0, episodes=0)
