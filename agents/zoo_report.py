@@ -1,0 +1,130 @@
+"""Held-out comparison of the zoo's models with HC (2 Phase): ``python -m agents.zoo_report``.
+
+For every row of ``runs/zoo/index.csv`` (or the paths given), evaluate the model and HC (2 Phase) on the
+*same* held-out episodes — stream ``seed + 3_000_000`` of the model's training seed, which no training,
+selection or figure uses (the figures' test set is seed 0) — and say whether the model beats HC
+significantly: the upper end of its 95 % Wilson interval below HC's P_fail on those episodes (issue 9's
+criterion). Rows whose folder has a ``final_eval.json`` on the same stream reuse it (the training run
+wrote it with the same evaluator); ``--recompute`` evaluates again. Prints one JSON object per model and
+a Markdown table (``--markdown F`` writes it atomically).
+
+A model selected on stream ``seed + 3_000_000`` (the earlier zoo snapshot's stage-2 selection did that)
+must not be judged on it: ``--stream-offset`` picks another stream for such rows (the table says which).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from agents.train import HELDOUT_STREAM_OFFSET, PROJECT_ROOT
+
+INDEX = PROJECT_ROOT / "runs" / "zoo" / "index.csv"
+
+
+def index_rows(path: Path = INDEX) -> list[dict[str, str]]:
+    """The zoo index's rows. :param path: the CSV."""
+    with path.open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def compare(row: dict[str, str], episodes: int, offset: int, recompute: bool, workers: int) -> dict[str, Any]:
+    """One model against HC (2 Phase) on the held-out episodes of its row.
+
+    :param row: an index row. :param episodes: held-out episodes. :param offset: stream offset.
+    :param recompute: evaluate even where ``final_eval.json`` has the result. :param workers: processes.
+    """
+    from effcomm.envs.config import GuideScoutConfig
+    from effcomm.evaluation import failure_probability
+
+    model = PROJECT_ROOT / row["path"]
+    config = GuideScoutConfig(
+        snr_db=float(row["snr_db"]), steps_max=int(row["steps_max"]), context=row["context"] == "true"
+    )
+    stream = int(row["seed"]) + offset
+    saved = model.parent / "final_eval.json"
+    mine: dict[str, Any] | None = None
+    if not recompute and model.name == "final_model.zip" and saved.is_file():
+        data = json.loads(saved.read_text())
+        if data["seed"] == stream and data["episodes"] == episodes:
+            mine = data
+    if mine is None:
+        mine = failure_probability(str(model), config, episodes, stream, workers=workers).to_dict()
+    hc = failure_probability("hc-2phase", config, episodes, stream, workers=workers).to_dict()
+    return {
+        "path": row["path"],
+        "kind": row["kind"],
+        "seed": int(row["seed"]),
+        "snr_db": config.snr_db,
+        "steps_max": config.steps_max,
+        "context": config.context,
+        "stream": stream,
+        "episodes": episodes,
+        "failures": mine["failures"],
+        "p_fail": mine["p_fail"],
+        "ci95": mine["ci95"],
+        "hc_2phase_failures": hc["failures"],
+        "hc_2phase_p_fail": hc["p_fail"],
+        "beats_hc_2phase": mine["ci95"][1] < hc["p_fail"],
+    }
+
+
+def markdown(results: list[dict[str, Any]]) -> str:
+    """The results as a Markdown table. :param results: outputs of :func:`compare`."""
+    lines = [
+        "| model | kind | seed | held-out stream | P_fail (failures) | 95 % CI | HC (2 Phase) | beats HC |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        lo, hi = r["ci95"]
+        lines.append(
+            f"| `{r['path']}` | {r['kind']} | {r['seed']} | {r['stream']} ({r['episodes']:,} ep.) | "
+            f"{r['p_fail']:.2e} ({r['failures']}) | [{lo:.2e}, {hi:.2e}] | "
+            f"{r['hc_2phase_p_fail']:.2e} ({r['hc_2phase_failures']}) | "
+            f"{'yes' if r['beats_hc_2phase'] else 'no'} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line; bad input → one line, exit status 2."""
+    parser = argparse.ArgumentParser(prog="agents.zoo_report", description=__doc__.split("\n")[0])
+    parser.add_argument("paths", nargs="*", help="only these index paths (default: every row)")
+    parser.add_argument("--episodes", type=int, default=100_000)
+    parser.add_argument("--stream-offset", type=int, default=HELDOUT_STREAM_OFFSET)
+    parser.add_argument("--recompute", action="store_true")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--markdown", type=Path, default=None)
+    args = parser.parse_args(argv)
+    try:
+        rows = index_rows()
+        if args.paths:
+            unknown = sorted(set(args.paths) - {r["path"] for r in rows})
+            if unknown:
+                raise ValueError(f"not in runs/zoo/index.csv: {', '.join(unknown)}")
+            rows = [r for r in rows if r["path"] in args.paths]
+        if args.episodes < 1 or args.workers < 1:
+            raise ValueError("--episodes and --workers must be >= 1")
+        results = []
+        for row in rows:
+            result = compare(row, args.episodes, args.stream_offset, args.recompute, args.workers)
+            print(json.dumps(result), flush=True)
+            results.append(result)
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    table = markdown(results)
+    print(table)
+    if args.markdown is not None:
+        from effcomm.io import atomic_write_text
+
+        atomic_write_text(args.markdown, table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
