@@ -105,6 +105,28 @@ def convert_rmaddpg_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
 # -- the experiment manager ------------------------------------------------------------------------
 def _experiment_manager_class() -> type[ExperimentManager]:
     from rl_zoo3.exp_manager import ExperimentManager
+    from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+    class OffsetSeeds(VecEnvWrapper):
+        """Adds ``offset`` to every seed given to the wrapped envs: env i then plays stream
+        ``seed + offset + i`` of :class:`~effcomm.envs.guide_scout.GuideScoutEnv` (the algorithm re-seeds its
+        env with the run's seed when it is built).
+
+        :param venv: the zoo's vectorized envs. :param offset: added to the seeds.
+        """
+
+        def __init__(self, venv: VecEnv, offset: int) -> None:
+            super().__init__(venv)
+            self.offset = offset
+
+        def seed(self, seed: int | None = None) -> Any:
+            return self.venv.seed(None if seed is None else seed + self.offset)
+
+        def reset(self) -> Any:
+            return self.venv.reset()
+
+        def step_wait(self) -> Any:
+            return self.venv.step_wait()
 
     class EffcommExperimentManager(ExperimentManager):
         """The zoo's :class:`ExperimentManager`, with R-MADDPG's hyperparameters, P_fail evaluation and final
@@ -147,6 +169,21 @@ def _experiment_manager_class() -> type[ExperimentManager]:
             if learning_rate is not None:
                 out[0]["learning_rate"] = learning_rate_schedule(learning_rate)
             return out
+
+        def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> Any:
+            if not self._ours():
+                return super().create_envs(n_envs, eval_env, no_log)
+            from agents.train import EVAL_STREAM_OFFSET, TRAIN_STREAM_OFFSET
+
+            # Env i plays stream seed + offset + i: training never sees the evaluator's streams (seed 0, …),
+            # and the trials' evaluation envs play the in-training evaluation stream, as effcomm train.
+            seed, offset = self.seed, EVAL_STREAM_OFFSET if eval_env else TRAIN_STREAM_OFFSET
+            self.seed = seed + offset
+            try:
+                env = super().create_envs(n_envs, eval_env, no_log)
+            finally:
+                self.seed = seed
+            return OffsetSeeds(env, offset)
 
         def game_config(self) -> Any:
             """The :class:`~effcomm.envs.config.GuideScoutConfig` of the env the zoo trains on."""
@@ -263,8 +300,8 @@ def _has(argv: list[str], *flags: str) -> bool:
 
 
 def prepare(command: str, argv: list[str]) -> list[str]:
-    """Validate the algorithm and env id and add this module's defaults (module docstring) to the zoo's
-    arguments.
+    """Validate the env id and the algorithm (registering rmaddpg) and add this module's defaults (module
+    docstring) to the zoo's arguments.
 
     :param command: ``train``, ``enjoy`` or ``record_video``. :param argv: the zoo's arguments.
     :raises ValueError: unknown algorithm or env id (one line).
@@ -272,17 +309,14 @@ def prepare(command: str, argv: list[str]) -> list[str]:
     import importlib
 
     import gymnasium as gym
-    import rl_zoo3
+
+    import effcomm  # noqa: F401  (registers the Gymnasium ids; no torch)
 
     peek = argparse.ArgumentParser(add_help=False)
     peek.add_argument("--algo", default=ALGO)
     peek.add_argument("--env", default=DEFAULT_ENV_ID)
     peek.add_argument("--gym-packages", nargs="+", default=[])
     known, _ = peek.parse_known_args(argv)
-    if known.algo not in rl_zoo3.ALGOS:
-        raise ValueError(
-            f"unknown algorithm {known.algo!r}; choose one of {', '.join(sorted(rl_zoo3.ALGOS))}"
-        )
     for module in known.gym_packages:
         try:
             importlib.import_module(module)
@@ -292,6 +326,12 @@ def prepare(command: str, argv: list[str]) -> list[str]:
         ours = sorted(e for e in gym.registry if e.startswith("effcomm/"))
         raise ValueError(f"unknown env id {known.env!r}; the guide–scout ids are {', '.join(ours)}")
     spec = gym.spec(known.env)
+    register()  # imports the zoo (and torch): after the cheap checks
+    import rl_zoo3
+
+    if known.algo not in rl_zoo3.ALGOS:
+        choices = ", ".join(sorted(rl_zoo3.ALGOS))
+        raise ValueError(f"unknown algorithm {known.algo!r}; choose one of {choices}")
     if known.algo == ALGO and "GuideScoutEnv" not in str(spec.entry_point):
         raise ValueError(f"rmaddpg plays the guide–scout game only, not {known.env!r}")
     out = list(argv)
@@ -372,7 +412,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         if not _has(rest, "-h", "--help"):
-            register()
             rest = prepare(command, rest)
         run_zoo(command, rest)
     except (ValueError, AssertionError, FileNotFoundError) as exc:

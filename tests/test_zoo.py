@@ -119,6 +119,24 @@ def test_zoo_and_effcomm_train_write_the_same_config_keys(zoo_run: Path, tmp_pat
     assert theirs == ours  # same values too: one hyperparameter file, the same overrides and steps
 
 
+def test_zoo_envs_play_the_training_stream(tmp_path: Path) -> None:
+    """The zoo seeds env i with seed + i; ours play streams seed + 10⁶ + i (training) and seed + 2·10⁶ + i
+    (the trials' evaluation envs), never the evaluator's streams, even after the model re-seeds them."""
+    import argparse
+
+    zoo.register()
+    manager = zoo._experiment_manager_class()(argparse.Namespace(), "rmaddpg", ENV_ID, str(tmp_path), seed=5)
+    for eval_env, offset in ((False, train.TRAIN_STREAM_OFFSET), (True, train.EVAL_STREAM_OFFSET)):
+        env = manager.create_envs(2, eval_env=eval_env, no_log=True)
+        env.reset()
+        assert env.get_attr("_stream_seed") == [5 + offset, 6 + offset]
+        env.seed(9)  # what BaseAlgorithm.set_random_seed does
+        env.reset()
+        assert env.get_attr("_stream_seed") == [9 + offset, 10 + offset]
+        assert env.get_attr("config")[0].height == 32
+        env.close()
+
+
 def one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
