@@ -95,6 +95,7 @@ class EvalImages:
         self._frames: Any = None
 
     def _constellation_canvas(self) -> dict[str, Any]:
+        """The constellation's figure, laid out and drawn once; the artists that change are animated."""
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
         from matplotlib.patches import Circle
@@ -169,6 +170,10 @@ class EvalImages:
 
     @staticmethod
     def _blit(c: dict[str, Any]) -> np.ndarray:
+        """Restore the drawn background, draw the changing artists, return the RGB pixels.
+
+        :param c: a canvas of :meth:`_constellation_canvas`.
+        """
         c["canvas"].restore_region(c["background"])
         for artist in c["dynamic"]:
             c["fig"].draw_artist(artist)
@@ -304,6 +309,7 @@ class BatchedEvalCallback(BaseCallback):
         self.logger.record("eval/image_seconds", time.perf_counter() - start, exclude=("stdout", "log"))
 
     def _on_training_end(self) -> None:
+        """Release the pictures' figures (made again if the callback evaluates later)."""
         if self.images is not None:
             self.images.close()
 

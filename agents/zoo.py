@@ -138,6 +138,8 @@ def _experiment_manager_class() -> type[ExperimentManager]:
             return self.algo == ALGO
 
         def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+            """The zoo's reading, then R-MADDPG's refusals (:func:`check_zoo_hyperparams`); ``config.yml``
+            records ``-n`` when it is given. :return: the hyperparameters and those saved to config.yml."""
             hyperparams, saved = super().read_hyperparameters()
             if self._ours():
                 check_zoo_hyperparams(hyperparams)
@@ -148,6 +150,12 @@ def _experiment_manager_class() -> type[ExperimentManager]:
             return hyperparams, saved
 
         def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
+            """Take out and check the run keys (:data:`agents.train.RUN_KEYS`; missing ones from the
+            project file's ``default``), add the policy, read ``learning_rate`` as ``effcomm train`` does,
+            then the zoo's processing.
+
+            :param hyperparams: the section read (changed in place, as the zoo does).
+            """
             if not self._ours():
                 return super()._preprocess_hyperparams(hyperparams)
             from agents.train import RUN_KEYS, learning_rate_schedule, validate_run
@@ -171,6 +179,11 @@ def _experiment_manager_class() -> type[ExperimentManager]:
             return out
 
         def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> Any:
+            """The zoo's envs, on streams apart from the evaluator's (see :class:`OffsetSeeds`).
+
+            :param n_envs: how many. :param eval_env: the trials' evaluation envs.
+            :param no_log: no Monitor files.
+            """
             if not self._ours():
                 return super().create_envs(n_envs, eval_env, no_log)
             from agents.train import EVAL_STREAM_OFFSET, TRAIN_STREAM_OFFSET
@@ -197,6 +210,8 @@ def _experiment_manager_class() -> type[ExperimentManager]:
                 env.close()
 
         def create_callbacks(self) -> None:
+            """The zoo's callbacks (progress bar, checkpoints), with the P_fail evaluation
+            (:class:`~agents.callbacks.BatchedEvalCallback`) in place of the mean-reward evaluation."""
             if not self._ours():
                 super().create_callbacks()
                 return
@@ -224,6 +239,10 @@ def _experiment_manager_class() -> type[ExperimentManager]:
             )
 
         def save_trained_model(self, model: Any) -> None:
+            """The zoo's save, then the final model on ``final_eval_episodes`` held-out episodes.
+
+            :param model: the trained model.
+            """
             super().save_trained_model(model)
             episodes = int(self.run_params.get("final_eval_episodes") or 0) if self._ours() else 0
             if episodes > 0:
@@ -295,7 +314,10 @@ def register() -> None:
 
 
 def _has(argv: list[str], *flags: str) -> bool:
-    """Whether one of ``flags`` is given in ``argv`` (as ``--flag value`` or ``--flag=value``)."""
+    """Whether one of ``flags`` is given in ``argv`` (as ``--flag value`` or ``--flag=value``).
+
+    :param argv: command-line words. :param flags: option names.
+    """
     return any(a in flags or any(a.startswith(f + "=") for f in flags) for a in argv)
 
 
@@ -349,7 +371,10 @@ def prepare(command: str, argv: list[str]) -> list[str]:
 
 
 def _render_modes(spec: Any) -> list[str]:
-    """``metadata["render_modes"]`` of an env spec's class (imported, not instantiated)."""
+    """``metadata["render_modes"]`` of an env spec's class (imported, not instantiated).
+
+    :param spec: a Gymnasium ``EnvSpec``.
+    """
     from gymnasium.envs.registration import load_env_creator
 
     try:
@@ -363,6 +388,10 @@ def _render_modes(spec: Any) -> list[str]:
 
 @contextlib.contextmanager
 def _argv(argv: list[str]) -> Iterator[None]:
+    """``sys.argv`` set to ``argv`` for the zoo's argument parsers, restored afterwards.
+
+    :param argv: the script name and its arguments.
+    """
     saved = sys.argv
     sys.argv = argv
     try:
@@ -404,7 +433,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help"):
-        print(USAGE)
+        print(USAGE, file=sys.stdout if args else sys.stderr)
         return 0 if args else 2
     command, rest = args[0], args[1:]
     if command not in COMMANDS:
