@@ -72,7 +72,7 @@ class RMADDPGBatchedPolicy:
 
     def guide(self, obs: GuideObservation) -> np.ndarray:
         """π_θ1: complex messages ``(n,)`` (|m| ≤ 1) from o₁ = (p, g) and the guide's memory b₁."""
-        with torch.no_grad():
+        with torch.inference_mode():
             m, self._b1 = self.policy.guide(self._tensor([obs.px, obs.py, obs.gx, obs.gy]), self._b1)
         m64 = m.cpu().numpy().astype(np.float64)
         return m64[:, 0] + 1j * m64[:, 1]
@@ -81,7 +81,7 @@ class RMADDPGBatchedPolicy:
         """π_θ2: steps ``(n, 2)`` in world units from o₂ = (m̂, p, ξ) and the scout's memory b₂ (never g)."""
         mhat = self._tensor([obs.mhat.real, obs.mhat.imag])
         scout_obs = self._tensor([obs.px, obs.py, np.asarray(obs.xi, dtype=np.float64)])
-        with torch.no_grad():
+        with torch.inference_mode():
             a, self._b2 = self.policy.scout(mhat, scout_obs, self._b2)
         return self._k * a.cpu().numpy().astype(np.float64)
 
@@ -135,6 +135,10 @@ def load_batched_policy(path: str | Path) -> RMADDPGBatchedPolicy:
     :param path: R-MADDPG checkpoint.
     :raises ValueError: see :func:`load_rmaddpg`.
     """
+    import multiprocessing
+
+    if multiprocessing.parent_process() is not None:
+        torch.set_num_threads(1)  # an evaluator worker: one thread each, the workers share the cores
     model = load_rmaddpg(path)
     model.policy.set_training_mode(False)
     return RMADDPGBatchedPolicy(model.policy, name=f"rmaddpg:{Path(path).name}")
