@@ -28,6 +28,8 @@ optuna. What this module adds for ``--algo rmaddpg`` (other algorithms run exact
 
 The zoo's envs are ``gym.make`` + ``Monitor`` in a ``DummyVecEnv`` (``effcomm train`` uses the faster
 :class:`effcomm.envs.vec_env.GuideScoutVecEnv`); R-MADDPG reads the game from their ``config`` attribute.
+Training env i plays stream ``seed + 10⁶ + i`` and the trials' evaluation envs ``seed + 2·10⁶ + i``
+(``OffsetSeeds``), so that no training sees the evaluator's episodes (streams 0, 1, …).
 """
 
 from __future__ import annotations
