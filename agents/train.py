@@ -321,8 +321,16 @@ def run(args: argparse.Namespace) -> int:
     validate_run(params)
     if args.threads < 1:
         raise ValueError(f"threads must be >= 1, got {args.threads}")
-    if args.resume is not None:
-        load_rmaddpg(args.resume)  # a bad checkpoint is refused before anything is written
+    # --resume takes an SB3 checkpoint (.zip) or an interrupted warm start (a run's warm_start_checkpoint.pt).
+    warm_resume = args.resume is not None and Path(args.resume).suffix == ".pt"
+    if warm_resume:
+        from agents.rmaddpg.warmstart import load_checkpoint
+
+        if not Path(args.resume).is_file():
+            raise ValueError(f"{args.resume}: checkpoint not found")
+        load_checkpoint(Path(args.resume))  # a bad checkpoint is refused before anything is written
+    elif args.resume is not None:
+        load_rmaddpg(args.resume)
     keys = algo_keys()
     algo_kwargs = {k: v for k, v in params.items() if k in keys}
     algo_kwargs["learning_rate"] = learning_rate_schedule(params["learning_rate"])
@@ -333,7 +341,7 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     env = GuideScoutVecEnv(config, n_envs=n_envs, seed=args.seed, stream_offset=TRAIN_STREAM_OFFSET)
     stream_start = 0
-    if args.resume is not None:
+    if args.resume is not None and not warm_resume:
         model = RMADDPG.load(args.resume, env=env, device=args.device)
         model.set_random_seed(args.seed)
         # Continue the training stream where the interrupted run was: every finished episode started a
@@ -353,7 +361,12 @@ def run(args: argparse.Namespace) -> int:
             **algo_kwargs,
         )
 
-    run_dir = Path(args.run_dir) if args.run_dir is not None else next_run_dir(Path(args.log_folder), env_id)
+    if args.run_dir is not None:
+        run_dir = Path(args.run_dir)
+    elif warm_resume:
+        run_dir = Path(args.resume).parent  # the interrupted warm start's own folder
+    else:
+        run_dir = next_run_dir(Path(args.log_folder), env_id)
     run_dir.mkdir(parents=True, exist_ok=True)
     model.tensorboard_log = str(run_dir)
     record: dict[str, Any] = {
@@ -402,9 +415,10 @@ def run(args: argparse.Namespace) -> int:
     status = 0
     start = time.time()
     # --timesteps is the run's total: a resumed run trains what is left (SB3 counts learn() steps as extra).
-    remaining = int(params["n_timesteps"]) - (model.num_timesteps if args.resume is not None else 0)
+    sb3_resume = args.resume is not None and not warm_resume
+    remaining = int(params["n_timesteps"]) - (model.num_timesteps if sb3_resume else 0)
     try:
-        if args.resume is None and warm.updates > 0:
+        if not sb3_resume and warm.updates > 0:
             record["warm_start"] = run_warm_start(
                 model,
                 config,
@@ -424,7 +438,7 @@ def run(args: argparse.Namespace) -> int:
                 total_timesteps=remaining,
                 callback=callbacks,
                 tb_log_name="tb",
-                reset_num_timesteps=args.resume is None,
+                reset_num_timesteps=not sb3_resume,
                 progress_bar=args.progress,
             )
         final = save_atomic(model, run_dir / "final_model.zip")

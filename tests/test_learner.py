@@ -186,3 +186,42 @@ def test_checkpoint_world_is_checked(tmp_path: Path) -> None:
     # Another SNR or episode length is fine: the environment applies the channel.
     failure_probability(str(path), SMALL.replace(snr_db=-5.0, steps_max=25), 64, seed=0)
     assert load_rmaddpg(path).policy.k == 4.0
+
+
+def test_interrupted_warm_start_continues_exactly(tmp_path: Path) -> None:
+    options = WarmStartOptions(updates=8, batch_size=32)
+
+    def fresh() -> RMADDPG:
+        return RMADDPG(
+            "MultiInputPolicy", GuideScoutVecEnv(SMALL, n_envs=4, seed=0), seed=0, learning_starts=10**9
+        )
+
+    whole = fresh()
+    warm_start(whole.policy, SMALL, options, seed=5, log_every=2)
+    ckpt = tmp_path / "warm_start_checkpoint.pt"
+    first = fresh()
+
+    def stop_at_four(update: int, summary: dict) -> None:
+        if update == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        warm_start(first.policy, SMALL, options, seed=5, log=stop_at_four, log_every=2, checkpoint=ckpt)
+    assert ckpt.is_file()
+    second = fresh()
+    summary = warm_start(second.policy, SMALL, options, seed=5, log_every=2, checkpoint=ckpt)
+    assert summary["resumed_at"] == 4 and summary["updates"] == 8 and not ckpt.exists()
+    for a, b in zip(whole.policy.parameters(), second.policy.parameters(), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_bad_warm_start_checkpoint_is_refused(tmp_path: Path) -> None:
+    from agents import train
+
+    bad = tmp_path / "warm_start_checkpoint.pt"
+    bad.write_bytes(b"not a checkpoint")
+    args = train.add_arguments(__import__("argparse").ArgumentParser()).parse_args(
+        ["--env-id", "effcomm/GuideScoutSmall-v0", "--resume", str(bad), "--verbose", "0"]
+    )
+    with pytest.raises(ValueError, match="not a readable warm-start checkpoint"):
+        train.run(args)

@@ -23,6 +23,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -148,29 +149,42 @@ def warm_start(
     config: GuideScoutConfig,
     options: WarmStartOptions,
     seed: int,
-    log: Callable[[int, dict[str, float]], None] | None = None,
+    log: Callable[[int, dict[str, Any]], None] | None = None,
     log_every: int = 50,
+    checkpoint: Path | None = None,
 ) -> dict[str, Any]:
     """Train the guide and scout of ``policy`` by gradient ascent on the unrolled game's return.
 
     The actors' online weights are updated with their own Adam optimizer (the policy's optimizers and
-    the critic are left alone) and copied into the target actors at the end.
+    the critic are left alone) and copied into the target actors at the end. With ``checkpoint``, the
+    state (actors, optimizer, episode generator, update count) is written there atomically every
+    ``log_every`` updates, and a checkpoint already there is continued exactly where it stopped (the same
+    updates as an uninterrupted run); it is removed when the warm start is complete.
 
     :param policy: the R-MADDPG policy (modified in place).
     :param config: the game (its SNR sets the emulated channel's noise).
     :param options: see :class:`WarmStartOptions`.
     :param seed: seed of the warm start's own episode generator.
-    :param log: called as ``log(update, {"return": …, "p_fail": …})`` every ``log_every`` updates.
-    :param log_every: updates between calls of ``log``.
+    :param log: called as ``log(update, {"return": …, "p_fail_batch": …})`` every ``log_every`` updates.
+    :param log_every: updates between calls of ``log`` (and checkpoints).
+    :param checkpoint: where to keep the resumable state (None: nowhere).
     :return: a summary (updates, seconds, last batch's mean return and failure rate).
     """
     generator = torch.Generator().manual_seed(int(seed))
     params = [*policy.guide_net.parameters(), *policy.scout_net.parameters()]
     optimizer = torch.optim.Adam(params, lr=options.learning_rate)
-    start = time.perf_counter()
+    first, elapsed = 0, 0.0
+    if checkpoint is not None and checkpoint.is_file():
+        state = load_checkpoint(checkpoint)
+        policy.guide_net.load_state_dict(state["guide"])
+        policy.scout_net.load_state_dict(state["scout"])
+        optimizer.load_state_dict(state["optimizer"])
+        generator.set_state(state["generator"])
+        first, elapsed = int(state["update"]), float(state["seconds"])
+    start = time.perf_counter() - elapsed
     policy.set_training_mode(True)
-    summary: dict[str, Any] = {"updates": 0}
-    for update in range(options.updates):
+    summary: dict[str, Any] = {"updates": first, "resumed_at": first}
+    for update in range(first, options.updates):
         frac = update / max(options.updates - 1, 1)
         lr = options.learning_rate + frac * (options.final_learning_rate - options.learning_rate)
         for group in optimizer.param_groups:
@@ -184,12 +198,16 @@ def warm_start(
         optimizer.step()
         summary = {
             "updates": update + 1,
+            "resumed_at": first,
             "return": float(returns.detach().mean()),
             "p_fail_batch": float(1.0 - arrived.float().mean()),
             "seconds": round(time.perf_counter() - start, 1),
         }
-        if log is not None and ((update + 1) % log_every == 0 or update + 1 == options.updates):
-            log(update + 1, summary)
+        if (update + 1) % log_every == 0 or update + 1 == options.updates:
+            if checkpoint is not None and update + 1 < options.updates:
+                save_checkpoint(checkpoint, policy, optimizer, generator, update + 1, summary["seconds"])
+            if log is not None:
+                log(update + 1, summary)
     with torch.no_grad():
         for online, target in (
             (policy.guide_net, policy.guide_target),
@@ -197,4 +215,41 @@ def warm_start(
         ):
             target.load_state_dict(online.state_dict())
     policy.set_training_mode(False)
+    if checkpoint is not None:
+        checkpoint.unlink(missing_ok=True)
     return summary
+
+
+def save_checkpoint(
+    path: Path, policy: RMADDPGPolicy, optimizer: Any, generator: torch.Generator, update: int, seconds: float
+) -> None:
+    """Write the warm start's resumable state atomically (a crash never leaves a truncated file)."""
+    import io
+
+    from effcomm.io import atomic_write_bytes
+
+    buffer = io.BytesIO()
+    torch.save(
+        {
+            "guide": policy.guide_net.state_dict(),
+            "scout": policy.scout_net.state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "generator": generator.get_state(),
+            "update": update,
+            "seconds": seconds,
+        },
+        buffer,
+    )
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """Read a warm-start checkpoint. :param path: the file. :raises ValueError: unreadable or foreign."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any failure to read is a bad checkpoint
+        raise ValueError(f"{path}: not a readable warm-start checkpoint ({type(exc).__name__})") from None
+    needed = {"guide", "scout", "optimizer", "generator", "update", "seconds"}
+    if not isinstance(state, dict) or not needed <= set(state):
+        raise ValueError(f"{path}: not a warm-start checkpoint (missing {sorted(needed - set(state or {}))})")
+    return state
