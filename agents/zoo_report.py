@@ -90,6 +90,72 @@ def markdown(results: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def folder_readme(run_dir: Path, comparison: dict[str, Any] | None = None) -> str:
+    """A zoo folder's README, written from its own files (config.yml, warm_start_evaluations.csv,
+    evaluations.csv, final_eval.json) and, if given, the held-out comparison with HC (2 Phase).
+
+    :param run_dir: the run folder. :param comparison: the row's output of :func:`compare`.
+    """
+    import yaml
+
+    cfg = yaml.safe_load((run_dir / "config.yml").read_text())
+    env = cfg["env"]
+    rel = run_dir.resolve().relative_to(PROJECT_ROOT)
+    lines = [
+        f"# R-MADDPG, {cfg['env_id']} (SNR {env['snr_db']:g} dB, steps_max {env['steps_max']}, "
+        f"context {str(env['context']).lower()}), seed {cfg['seed']}",
+        "",
+        "Made by the project's own command, from the project root (one torch thread):",
+        "",
+        "```bash",
+        f"OMP_NUM_THREADS=1 .venv/bin/{cfg['command']}",
+        "```",
+        "",
+        f"Code: commit `{cfg.get('commit')}`"
+        + (
+            f", with uncommitted changes in {', '.join(cfg.get('dirty_files') or [])}"
+            if cfg.get("dirty")
+            else ""
+        )
+        + f"; started {cfg.get('started')}, wall time {cfg.get('wall_seconds')} s "
+        f"({cfg.get('threads')} thread(s), a shared 2-core VM).",
+        "",
+        "Files: `config.yml` (env, hyperparameters, seed and streams, versions), `final_model.zip` (the",
+        "model at the end of training: `kind` `final` in `runs/zoo/index.csv`; no snapshot was picked),",
+        "`final_eval.json` (the final model on held-out episodes, stream seed + 3·10⁶)"
+        + (
+            ", `warm_start_evaluations.csv` (the warm start's evaluations on stream seed + 2·10⁶)"
+            if (run_dir / "warm_start_evaluations.csv").exists()
+            else ""
+        )
+        + (", `evaluations.csv` (R-MADDPG's evaluations)" if (run_dir / "evaluations.csv").exists() else "")
+        + ".",
+        "",
+    ]
+    if comparison is not None:
+        lo, hi = comparison["ci95"]
+        lines += [
+            f"Held-out comparison (`python -m agents.zoo_report {comparison['path']}`), "
+            f"{comparison['episodes']:,} episodes of stream {comparison['stream']}:",
+            "",
+            "| scheme | failures | P_fail | 95 % CI |",
+            "|---|---|---|---|",
+            f"| this model | {comparison['failures']} | {comparison['p_fail']:.2e} | [{lo:.2e}, {hi:.2e}] |",
+            f"| HC (2 Phase), same episodes | {comparison['hc_2phase_failures']} | "
+            f"{comparison['hc_2phase_p_fail']:.2e} | |",
+            "",
+            f"Beats HC (2 Phase) significantly (upper end of the interval below HC's P_fail): "
+            f"**{'yes' if comparison['beats_hc_2phase'] else 'no'}**.",
+            "",
+        ]
+    lines += [
+        f"Evaluate it: `effcomm eval --policy {rel}/final_model.zip --snr-db {env['snr_db']:g} "
+        f"--steps-max {env['steps_max']} --episodes 100000 --seed {cfg['heldout_stream_seed']}`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line; bad input → one line, exit status 2."""
     parser = argparse.ArgumentParser(prog="agents.zoo_report", description=__doc__.split("\n")[0])
@@ -99,6 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--recompute", action="store_true")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--markdown", type=Path, default=None)
+    parser.add_argument("--readmes", action="store_true", help="write each final model's folder README")
     args = parser.parse_args(argv)
     try:
         rows = index_rows()
@@ -114,6 +181,11 @@ def main(argv: list[str] | None = None) -> int:
             result = compare(row, args.episodes, args.stream_offset, args.recompute, args.workers)
             print(json.dumps(result), flush=True)
             results.append(result)
+            if args.readmes and row["kind"] == "final":
+                from effcomm.io import atomic_write_text
+
+                folder = (PROJECT_ROOT / row["path"]).parent
+                atomic_write_text(folder / "README.md", folder_readme(folder, result))
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
