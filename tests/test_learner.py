@@ -225,3 +225,31 @@ def test_bad_warm_start_checkpoint_is_refused(tmp_path: Path) -> None:
     )
     with pytest.raises(ValueError, match="not a readable warm-start checkpoint"):
         train.run(args)
+
+
+def test_recipe_options_train() -> None:
+    """critic_mhat widens the critic's input by m̂; actor_start holds the actors; smoothing and delay run."""
+    env = GuideScoutVecEnv(SMALL, n_envs=8, seed=0)
+    model = RMADDPG(
+        "MultiInputPolicy",
+        env,
+        seed=0,
+        batch_size=32,
+        learning_starts=64,
+        actor_start=10**6,
+        policy_delay=2,
+        target_policy_noise=0.1,
+        policy_kwargs={"critic_mhat": True},
+    )
+    assert model.policy.critic_net.mlp[0].in_features == 8 + 1 + 4 + 2
+    guide_before = [p.detach().clone() for p in model.policy.guide_net.parameters()]
+    critic_before = [p.detach().clone() for p in model.policy.critic_net.parameters()]
+    model.learn(8 * 20)
+    assert model._n_updates > 0
+    assert all(
+        torch.equal(a, b) for a, b in zip(guide_before, model.policy.guide_net.parameters(), strict=True)
+    )
+    assert any(
+        not torch.equal(a, b)
+        for a, b in zip(critic_before, model.policy.critic_net.parameters(), strict=True)
+    )
