@@ -12,9 +12,9 @@ from effcomm.channel import project_unit_disk
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideScoutGame
 from effcomm.envs.streams import BLOCK
-from effcomm.evaluation import run_episodes
 from effcomm.io import atomic_write
 from effcomm.policies import BatchedPolicy, make_policy
+from effcomm.runner import run_episodes
 
 
 @dataclass

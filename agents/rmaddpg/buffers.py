@@ -68,16 +68,18 @@ class RecurrentReplayBuffer(BaseBuffer):
         self.handle_timeout_termination = handle_timeout_termination
         self.hidden_size = hidden_size
         self.optimize_memory_usage = False
+        obs_dims = {key: int(observation_space[key].shape[0]) for key in ("guide", "scout", "noise")}  # type: ignore[index]
+        action_dim = int(action_space.shape[0])
         self.dims = {
-            "guide_obs": 4,
-            "scout_obs": 3,
-            "noise": 2,
-            "actions": 4,
+            "guide_obs": obs_dims["guide"],
+            "scout_obs": obs_dims["scout"],
+            "noise": obs_dims["noise"],
+            "actions": action_dim,
             "rewards": 1,
             "dones": 1,
-            "next_guide_obs": 4,
-            "next_scout_obs": 3,
-            "next_noise": 2,
+            "next_guide_obs": obs_dims["guide"],
+            "next_scout_obs": obs_dims["scout"],
+            "next_noise": obs_dims["noise"],
             "hidden": 3 * hidden_size,
             "next_hidden": 3 * hidden_size,
         }

@@ -30,7 +30,6 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
-from torch.nn import functional as F
 
 from effcomm.torch_channel import ChannelLayer, project_disk
 
@@ -163,8 +162,19 @@ class RMADDPGPolicy(BasePolicy):
         def net(in_dim: int, out_dim: int, squash: bool) -> RecurrentNet:
             return RecurrentNet(in_dim, out_dim, self.net_arch, self.gru_size, squash, self.negative_slope)
 
-        guide_in, scout_in = 8, 4 + int(self.context)
-        critic_in = 8 + 1 + action_space.shape[0] + (2 if self.critic_mhat else 0)
+        # Input widths read from the spaces through the feature maps (o₁ → state features; o₂ = (m̂, p, ξ)).
+        guide_dim = int(guide_space.shape[0])
+        scout_space = observation_space["scout"]
+        state_in = int(self.state_features(torch.zeros((1, guide_dim))).shape[1])
+        mhat_dim = int(observation_space["noise"].shape[0])  # type: ignore[index]
+        guide_in = state_in
+        scout_in = int(
+            self.scout_features(torch.zeros((1, mhat_dim)), torch.zeros((1, 2)), torch.zeros((1, 1))).shape[1]
+        )
+        critic_in = state_in + 1 + int(action_space.shape[0]) + (mhat_dim if self.critic_mhat else 0)
+        assert scout_space.shape is not None and scout_space.shape[0] == 3, (
+            "scout observation is (p_x, p_y, ξ)"
+        )
         self.guide_net = net(guide_in, 2, True)
         self.scout_net = net(scout_in, 2, True)
         self.critic_net = net(critic_in, 1, False)
@@ -389,11 +399,6 @@ def noise_sigma(episode: int, nu: float, scale: float = 1.0) -> float:
     :param scale: multiplies the standard deviation (1 in the paper).
     """
     return scale * math.exp(-0.5 * episode / nu)
-
-
-def critic_loss_fn(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Squared TD error of Eq. (12) (with the standard sign: target − Q)."""
-    return F.mse_loss(q, target)
 
 
 MultiInputPolicy = RMADDPGPolicy
