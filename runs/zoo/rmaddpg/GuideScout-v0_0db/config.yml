@@ -36,7 +36,7 @@ hyperparams:
 resume: null
 train_stream_seed: 1000000
 eval_stream_seed: 2000000
-command: /work/main/agents/train.py --snr-db 0 --steps-max 45 --seed 0 --timesteps
+command: python -m agents.train --snr-db 0 --steps-max 45 --seed 0 --timesteps
   4000000 --n-envs 32 --threads 1 --hyperparams noise_decay=3000 learning_rate=lin_1e-3_1e-4
   eval_freq=64000 eval_episodes=20000
 threads: 1
