@@ -244,9 +244,10 @@ def provenance() -> dict[str, Any]:
             )
         except (OSError, subprocess.SubprocessError):
             return None
-        return out.stdout.strip()
+        return out.stdout
 
-    commit = git("rev-parse", "HEAD")
+    head = git("rev-parse", "HEAD")
+    commit = head.strip() if head is not None else None
     status = git("status", "--porcelain", "--untracked-files=no", "--", "effcomm", "agents", "pyproject.toml")
     dirty = None if status is None else [line[3:] for line in status.splitlines()]
     return {"commit": commit, "dirty": None if dirty is None else bool(dirty), "dirty_files": dirty or []}
