@@ -1,0 +1,41 @@
+"""runs/zoo/index.csv: every row names a committed checkpoint that loads and matches its config.yml."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+import yaml
+
+from agents.loading import load_rmaddpg
+
+ROOT = Path(__file__).resolve().parents[1]
+ROWS = list(csv.DictReader((ROOT / "runs" / "zoo" / "index.csv").open()))
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+def test_index_has_the_documented_columns() -> None:
+    with (ROOT / "runs" / "zoo" / "index.csv").open() as handle:
+        header = handle.readline().strip().split(",")
+    assert header == ["path", "algo", "snr_db", "steps_max", "context", "seed", "kind"]
+    assert all(row["kind"] in ("final", "selected") and row["context"] in ("true", "false") for row in ROWS)
+
+
+@pytest.mark.parametrize("row", ROWS, ids=[row["path"] for row in ROWS])
+def test_every_row_loads_and_matches_its_config(row: dict[str, str]) -> None:
+    path = ROOT / row["path"]
+    assert path.is_file() and path.stat().st_size < 2_000_000
+    assert not Path(row["path"]).is_absolute()
+    folder = path.parent
+    assert (folder / "README.md").is_file() and (folder / "config.yml").is_file()
+    cfg = yaml.safe_load((folder / "config.yml").read_text())
+    assert cfg["algo"] == row["algo"] and int(cfg["seed"]) == int(row["seed"])
+    assert float(cfg["env"]["snr_db"]) == float(row["snr_db"])
+    assert int(cfg["env"]["steps_max"]) == int(row["steps_max"])
+    assert cfg["env"]["context"] == (row["context"] == "true")
+    policy = load_rmaddpg(path).policy
+    assert policy.context == (row["context"] == "true") and policy.k == cfg["env"]["k"]
+    if row["kind"] == "final":
+        assert (folder / "final_eval.json").is_file() and path.name == "final_model.zip"
