@@ -40,6 +40,9 @@ SKIP: dict[str, str] = {
     "effcomm train": "trains R-MADDPG for minutes to hours; tests/test_train_cli.py runs it at tiny size",
     "python -m agents.zoo": "RL Zoo's training, tuning and video scripts train or need a trained run",
     ".venv/bin/python -m agents.zoo": "as `python -m agents.zoo`",
+    "python -m agents.zoo_report": "evaluates every zoo model on 10⁵ held-out episodes (minutes); "
+    "tests/test_zoo_index.py checks the index and its folders",
+    ".venv/bin/python -m agents.zoo_report": "as `python -m agents.zoo_report`",
 }
 #: Flags whose value is an output file or folder (kept relative: written in the temporary folder).
 OUTPUT_FLAGS = {"--out", "--json", "--csv", "--markdown", "--gif"}
