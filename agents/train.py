@@ -35,6 +35,8 @@ HELDOUT_STREAM_OFFSET = 3_000_000
 #: Seed offset of the warm start's own episode generator.
 WARM_START_SEED_OFFSET = 4_000_000
 HYPERPARAMS = Path(__file__).with_name("hyperparams") / "rmaddpg.yml"
+#: Table I's R-MADDPG without the warm start (also what the RL Zoo route trains by default).
+HYPERPARAMS_PAPER = Path(__file__).with_name("hyperparams") / "rmaddpg_paper.yml"
 DEFAULT_ENV_ID = "effcomm/GuideScout-v0"
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,9 +8,9 @@ the zoo's maintainers recommend for an algorithm that is not in the zoo (their S
 optuna. What this module adds for ``--algo rmaddpg`` (other algorithms run exactly as in the zoo):
 
 * **Defaults.** ``--algo rmaddpg``, ``--env effcomm/GuideScout-v0``, ``--conf-file agents.zoo_hyperparams``
-  (the project's ``agents/hyperparams/rmaddpg.yml`` with ``default`` merged into every env id; one source
-  of truth), ``-f logs`` for ``enjoy`` / ``record_video`` (the zoo's training folder, not its download
-  folder), and ``--no-render`` for ``enjoy`` (the env draws ``rgb_array`` frames; ``record_video`` records
+  (the project's ``agents/hyperparams/rmaddpg_paper.yml`` — R-MADDPG as the paper trains it; the warm start
+  is ``effcomm train``'s — with ``default`` merged into every env id; one source of truth), ``-f logs``
+  for ``enjoy`` / ``record_video`` (the zoo's training folder, not its download folder), and ``--no-render`` for ``enjoy`` (the env draws ``rgb_array`` frames; ``record_video`` records
   them).
 * **Hyperparameters** (:class:`EffcommExperimentManager`). The keys are RMADDPG's constructor arguments
   (:func:`agents.train.algo_keys`) and ``effcomm train``'s run keys; unknown keys, ``normalize``
@@ -287,9 +287,9 @@ def check_zoo_hyperparams(hyperparams: dict[str, Any]) -> None:
 
 def _run_defaults() -> dict[str, Any]:
     """The run keys' values in the ``default`` section of the project file."""
-    from agents.train import HYPERPARAMS, RUN_KEYS, load_hyperparams
+    from agents.train import HYPERPARAMS_PAPER, RUN_KEYS, load_hyperparams
 
-    params = load_hyperparams("default", HYPERPARAMS, [])
+    params = load_hyperparams("default", HYPERPARAMS_PAPER, [])
     return {k: params.get(k) for k in RUN_KEYS}
 
 

@@ -1,4 +1,9 @@
-"""R-MADDPG's hyperparameters in RL Zoo form, generated from ``agents/hyperparams/rmaddpg.yml``.
+"""R-MADDPG's hyperparameters in RL Zoo form, generated from ``agents/hyperparams/rmaddpg_paper.yml``.
+
+The zoo trains R-MADDPG model-free, as the paper does: the project's default recipe
+(``agents/hyperparams/rmaddpg.yml``) warm-starts the actors through the differentiable game before (or
+instead of) R-MADDPG's updates, which only ``effcomm train`` runs, so the zoo reads the paper-faithful file
+(Table I) unless ``--conf-file`` says otherwise.
 
 The project keeps one hyperparameter file, in the zoo's style but with a ``default`` section that every
 env id's section overrides (:func:`agents.train.load_hyperparams`). RL Zoo reads a *complete* section per
@@ -27,12 +32,12 @@ __all__ = ["expand"]  # and `hyperparams`, made by the module __getattr__
 def expand(path: str | Path | None = None) -> dict[str, dict[str, Any]]:
     """``{env id: default ∪ section}`` for every env id of a project hyperparameter file (and ``default``).
 
-    :param path: the YAML file (default ``agents/hyperparams/rmaddpg.yml``).
+    :param path: the YAML file (default ``agents/hyperparams/rmaddpg_paper.yml``).
     :raises ValueError: unreadable file, unknown key (same checks as ``effcomm train``).
     """
-    from agents.train import HYPERPARAMS, load_hyperparams
+    from agents.train import HYPERPARAMS_PAPER, load_hyperparams
 
-    path = Path(path) if path is not None else HYPERPARAMS
+    path = Path(path) if path is not None else HYPERPARAMS_PAPER
     try:
         table = yaml.safe_load(path.read_text()) or {}
     except (OSError, yaml.YAMLError) as exc:

@@ -111,6 +111,7 @@ def test_zoo_and_effcomm_train_write_the_same_config_keys(zoo_run: Path, tmp_pat
     run_dir = tmp_path / "run"
     overrides = [f"{k}={v}" for k, v in TINY.items() if k != "n_envs"]
     argv = ["--env-id", ENV_ID, "--timesteps", str(STEPS), "--n-envs", "4", "--run-dir", str(run_dir)]
+    argv += ["--hyperparams-file", str(train.HYPERPARAMS_PAPER)]  # the zoo's file (no warm start)
     assert train.main([*argv, "--verbose", "0", "--hyperparams", *overrides]) == 0
     ours = yaml.safe_load((run_dir / "config.yml").read_text())["hyperparams"]
     path = zoo_run / "rmaddpg" / f"{ZOO_NAME}_1" / ZOO_NAME / "config.yml"
