@@ -9,9 +9,9 @@ optuna. What this module adds for ``--algo rmaddpg`` (other algorithms run exact
 
 * **Defaults.** ``--algo rmaddpg``, ``--env effcomm/GuideScout-v0``, ``--conf-file agents.zoo_hyperparams``
   (the project's ``agents/hyperparams/rmaddpg_paper.yml`` — R-MADDPG as the paper trains it; the warm start
-  is ``effcomm train``'s — with ``default`` merged into every env id; one source of truth), ``-f logs``
-  for ``enjoy`` / ``record_video`` (the zoo's training folder, not its download folder), and ``--no-render`` for ``enjoy`` (the env draws ``rgb_array`` frames; ``record_video`` records
-  them).
+  is ``effcomm train``'s — with ``default`` merged into every env id; one source of truth), ``-f logs`` for
+  ``enjoy`` / ``record_video`` (the zoo's training folder, not its download folder), and ``--no-render``
+  for ``enjoy`` (the env draws ``rgb_array`` frames; ``record_video`` records them).
 * **Hyperparameters** (:class:`EffcommExperimentManager`). The keys are RMADDPG's constructor arguments
   (:func:`agents.train.algo_keys`) and ``effcomm train``'s run keys; unknown keys, ``normalize``
   (VecNormalize would rescale the channel noise the policy is handed) and ``noise_type`` (R-MADDPG has its
