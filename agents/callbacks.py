@@ -39,6 +39,17 @@ def save_atomic(model: BaseAlgorithm, path: str | Path) -> Path:
     return path
 
 
+def append_csv_row(path: Path, row: dict[str, Any]) -> None:
+    """Append ``row`` to the CSV at ``path`` (header first when the file is new; the row's keys are the
+    columns). :param path: the CSV. :param row: one evaluation."""
+    new = not path.exists()
+    with path.open("a", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(row))
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
+
+
 class AtomicCheckpointCallback(CheckpointCallback):
     """SB3's :class:`CheckpointCallback`, writing each checkpoint atomically (temp file + rename)."""
 
@@ -324,13 +335,7 @@ class BatchedEvalCallback(BaseCallback):
         """Evaluate now, append the row to ``evaluations.csv`` and keep the best model; returns the row."""
         row = self.evaluate()
         self.last = row
-        csv_path = self.log_dir / "evaluations.csv"
-        new = not csv_path.exists()
-        with csv_path.open("a", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(row))
-            if new:
-                writer.writeheader()
-            writer.writerow(row)
+        append_csv_row(self.log_dir / "evaluations.csv", row)
         key = (row["p_fail"], row["median_final_distance"])
         if self.best is None or key < self.best:
             self.best = key

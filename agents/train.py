@@ -491,8 +491,7 @@ def run_warm_start(
     :param args: the run's options. :param n_eval: evaluation episodes. :param eval_every: updates between
         evaluations (0: only at the end). :param run_dir: the run folder.
     """
-    import csv
-
+    from agents.callbacks import append_csv_row
     from agents.loading import RMADDPGBatchedPolicy, play_episodes
     from agents.rmaddpg.warmstart import warm_start
 
@@ -513,12 +512,7 @@ def run_warm_start(
             "ci95_high": result.ci95[1],
             "eval_seconds": round(time.perf_counter() - start, 2),
         }
-        new = not csv_path.exists()
-        with csv_path.open("a", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(row))
-            if new:
-                writer.writeheader()
-            writer.writerow(row)
+        append_csv_row(csv_path, row)
         if args.verbose >= 1:
             print(
                 f"warm start eval @ {update}: p_fail {row['p_fail']:.4g} "
