@@ -138,6 +138,7 @@ class GuideScoutGame:
         self.px = np.full(n, config.start[0])
         self.py = np.full(n, config.start[1])
         self.steps = np.zeros(n, dtype=np.int64)  # steps taken in each row's current episode
+        self._oldest = 0  # an upper bound of self.steps (no row can time out before it reaches steps_max)
         self.xi = self._context(linf(self.gx - self.px, self.gy - self.py))
         self.mhat = np.zeros(n, dtype=np.complex128)
         self.last_eps = np.zeros((n, 2))
@@ -274,9 +275,16 @@ class GuideScoutGame:
         uy = self.gy - py
         dist_inf = linf(ux, uy)
         terminated = rules.arrived(dist_inf)
-        out_of_time = self.steps >= c.steps_max
-        truncated = out_of_time & ~terminated
-        self._done = terminated | out_of_time
+        self._oldest += 1
+        if (
+            self._oldest >= c.steps_max
+        ):  # some row may have run out of time (always so for the evaluator's last step)
+            out_of_time = self.steps >= c.steps_max
+            truncated = out_of_time & ~terminated
+            self._done = terminated | out_of_time
+        else:
+            truncated = np.zeros_like(terminated)
+            self._done = terminated
         self._terminated = terminated
         reward = None
         if self.compute_reward:
@@ -307,6 +315,7 @@ class GuideScoutGame:
         self.px[rows] = self.config.start[0]
         self.py[rows] = self.config.start[1]
         self.steps[rows] = 0
+        self._oldest = int(self.steps.max(initial=0))
         self._power_sum[rows] = 0.0
         self._power_max[rows] = 0.0
         self._done[rows] = False

@@ -54,7 +54,10 @@ def move(p: Any, a: Any, k: float, size: float, xp: Any = np) -> Any:
     :param p: positions. :param a: requested steps in world units. :param k: maximum step.
     :param size: world size along this axis (H or W). :param xp: array namespace.
     """
-    return xp.clip(p + xp.clip(a, -k, k), 0.0, size)
+    q = p + xp.clip(a, -k, k)
+    if xp is np:  # the evaluator's hot path: clip in place (torch's out= would cut the gradient)
+        return np.clip(q, 0.0, size, out=q)
+    return xp.clip(q, 0.0, size)
 
 
 def shaping_reward(ux: Any, uy: Any, steps_max: int, terminated: Any, xp: Any = np) -> Any:
