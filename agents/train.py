@@ -34,6 +34,8 @@ EVAL_STREAM_OFFSET = 2_000_000
 HELDOUT_STREAM_OFFSET = 3_000_000
 #: Seed offset of the warm start's own episode generator.
 WARM_START_SEED_OFFSET = 4_000_000
+# An interrupted warm start leaves its resumable state here, in the run folder (`--resume` continues it).
+WARM_START_CHECKPOINT = "warm_start_checkpoint.pt"
 HYPERPARAMS = Path(__file__).with_name("hyperparams") / "rmaddpg.yml"
 #: Table I's R-MADDPG without the warm start (also what the RL Zoo route trains by default).
 HYPERPARAMS_PAPER = Path(__file__).with_name("hyperparams") / "rmaddpg_paper.yml"
@@ -186,7 +188,7 @@ def validate_run(params: dict[str, Any]) -> None:
         if not isinstance(value, int) or isinstance(value, bool) or value < 1:
             raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
     steps = params.get("n_timesteps")
-    low = 0 if warm_start_options(params).updates > 0 else 1  # a warm start alone is a run too
+    low = 0 if warm_start_options(params).total_updates > 0 else 1  # a warm start alone is a run too
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < low:
         raise ValueError(f"n_timesteps must be an integer >= {low}, got {steps!r}")
     for key in ("eval_freq", "checkpoint_freq", "final_eval_episodes", "warm_start_eval_every"):
@@ -370,6 +372,11 @@ def run(args: argparse.Namespace) -> int:
         run_dir = Path(args.resume).parent  # the interrupted warm start's own folder
     else:
         run_dir = next_run_dir(Path(args.log_folder), env_id)
+    if not warm_resume and (run_dir / WARM_START_CHECKPOINT).exists():
+        raise ValueError(
+            f"{run_dir} holds an interrupted warm start: continue it with --resume "
+            f"{run_dir / WARM_START_CHECKPOINT} or choose another --run-dir"
+        )
     run_dir.mkdir(parents=True, exist_ok=True)
     model.tensorboard_log = str(run_dir)
     record: dict[str, Any] = {
@@ -421,7 +428,7 @@ def run(args: argparse.Namespace) -> int:
     sb3_resume = args.resume is not None and not warm_resume
     remaining = int(params["n_timesteps"]) - (model.num_timesteps if sb3_resume else 0)
     try:
-        if not sb3_resume and warm.updates > 0:
+        if not sb3_resume and warm.total_updates > 0:
             record["warm_start"] = run_warm_start(
                 model,
                 config,
@@ -523,8 +530,8 @@ def run_warm_start(
 
     def log(update: int, summary: dict[str, Any]) -> None:
         if args.verbose >= 1:
-            print(f"warm start {update}/{options.updates}: {summary}", flush=True)
-        if eval_every and update % eval_every == 0 and update < options.updates:
+            print(f"warm start {update}/{options.total_updates}: {summary}", flush=True)
+        if eval_every and update % eval_every == 0 and update < options.total_updates:
             evaluate(update, summary)
 
     summary = warm_start(
@@ -534,8 +541,9 @@ def run_warm_start(
         seed=args.seed + WARM_START_SEED_OFFSET,
         log=log,
         log_every=eval_every or 50,
+        checkpoint=Path(args.resume) if args.resume else run_dir / WARM_START_CHECKPOINT,
     )
-    row = evaluate(options.updates, summary)
+    row = evaluate(options.total_updates, summary)
     summary.update(eval_episodes=n_eval, eval_p_fail=row["p_fail"])
     return summary
 

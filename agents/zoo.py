@@ -281,7 +281,7 @@ def check_zoo_hyperparams(hyperparams: dict[str, Any]) -> None:
         )
     for key in ("normalize", "noise_type", "noise_std"):
         hyperparams.pop(key, None)
-    if warm_start_options(hyperparams).updates > 0:
+    if warm_start_options(hyperparams).total_updates > 0:
         raise ValueError("warm_start is run by effcomm train only; set warm_start: {updates: 0} for the zoo")
 
 

@@ -189,7 +189,11 @@ def test_checkpoint_world_is_checked(tmp_path: Path) -> None:
 
 
 def test_interrupted_warm_start_continues_exactly(tmp_path: Path) -> None:
-    options = WarmStartOptions(updates=8, batch_size=32)
+    # Two stages (the second with another batch size and step size); the interruption falls in the second.
+    options = WarmStartOptions(
+        updates=3, batch_size=32, stages=({"updates": 5, "batch_size": 48, "learning_rate": 3e-4},)
+    )
+    assert options.total_updates == 8 and options.at(3) == (options.stages[0], 3e-4)
 
     def fresh() -> RMADDPG:
         return RMADDPG(
@@ -212,6 +216,58 @@ def test_interrupted_warm_start_continues_exactly(tmp_path: Path) -> None:
     summary = warm_start(second.policy, SMALL, options, seed=5, log_every=2, checkpoint=ckpt)
     assert summary["resumed_at"] == 4 and summary["updates"] == 8 and not ckpt.exists()
     for a, b in zip(whole.policy.parameters(), second.policy.parameters(), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_train_cli_resumes_an_interrupted_warm_start(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`agents.train` keeps the warm start's state in the run folder; `--resume RUN/warm_start_checkpoint.pt`
+    finishes it with the same weights as an uninterrupted run, and a fresh run refuses that folder."""
+    import argparse
+
+    from agents import loading, train
+
+    warm = "warm_start={updates: 2, batch_size: 16, stages: [{updates: 2, batch_size: 24}]}"
+
+    def run(run_dir: Path, *extra: str) -> int:
+        args = train.add_arguments(argparse.ArgumentParser()).parse_args(
+            [
+                "--env-id",
+                "effcomm/GuideScoutSmall-v0",
+                "--run-dir",
+                str(run_dir),
+                "--verbose",
+                "0",
+                "--hyperparams",
+                warm,
+                "n_timesteps=0",
+                "warm_start_eval_every=2",
+                "eval_episodes=16",
+                "final_eval_episodes=0",
+                *extra,
+            ]
+        )
+        return train.run(args)
+
+    assert run(tmp_path / "whole") == 0
+    real = loading.play_episodes
+    calls = []
+
+    def interrupt_first(*a: object, **k: object) -> object:
+        calls.append(1)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(loading, "play_episodes", interrupt_first)
+    assert run(tmp_path / "cut") == 130
+    ckpt = tmp_path / "cut" / train.WARM_START_CHECKPOINT
+    assert ckpt.is_file()
+    with pytest.raises(ValueError, match="interrupted warm start"):
+        run(tmp_path / "cut")
+    assert run(tmp_path / "cut", "--resume", str(ckpt)) == 0 and not ckpt.exists()
+    whole = RMADDPG.load(tmp_path / "whole" / "final_model.zip")
+    resumed = RMADDPG.load(tmp_path / "cut" / "final_model.zip")
+    for a, b in zip(whole.policy.parameters(), resumed.policy.parameters(), strict=True):
         assert torch.equal(a, b)
 
 
@@ -253,3 +309,11 @@ def test_recipe_options_train() -> None:
         not torch.equal(a, b)
         for a, b in zip(critic_before, model.policy.critic_net.parameters(), strict=True)
     )
+
+
+@pytest.mark.parametrize(
+    "stage", [{"bogus": 1}, {"updates": 2, "batch_size": 0}, {"updates": 2, "stages": []}, "fast"]
+)
+def test_bad_warm_start_stage_is_refused(stage: object) -> None:
+    with pytest.raises(ValueError, match="warm start"):
+        WarmStartOptions(updates=2, stages=(stage,))

@@ -43,6 +43,10 @@ class WarmStartOptions:
     :param learning_rate: Adam step size of both actors.
     :param max_grad_norm: gradient-norm clipping (back-propagation through 45 steps can spike).
     :param final_learning_rate: the step size decays linearly to this over the updates.
+    :param stages: further stages run after this one, each a mapping of the fields above except
+        ``stages`` (for example a larger batch at a smaller step size once the failures are rare, so that
+        each batch holds some of the rare slow episodes). Each stage has its own linear decay; the warm
+        start's length is :attr:`total_updates`.
     """
 
     updates: int = 0
@@ -50,8 +54,19 @@ class WarmStartOptions:
     learning_rate: float = 1e-3
     final_learning_rate: float = 1e-4
     max_grad_norm: float = 1.0
+    stages: tuple[Any, ...] = ()
 
     def __post_init__(self) -> None:
+        stages = []
+        for stage in self.stages or ():
+            if isinstance(stage, WarmStartOptions):
+                stage = {f: getattr(stage, f) for f in STAGE_FIELDS}
+            if not isinstance(stage, dict) or not set(stage) <= set(STAGE_FIELDS):
+                raise ValueError(
+                    f"each warm start stage must be a mapping of {', '.join(STAGE_FIELDS)}; got {stage!r}"
+                )
+            stages.append(WarmStartOptions(**stage))
+        object.__setattr__(self, "stages", tuple(stages))
         for name in ("updates", "batch_size"):
             value = getattr(self, name)
             if (
@@ -70,6 +85,27 @@ class WarmStartOptions:
             math.isfinite(self.final_learning_rate) and 0 <= self.final_learning_rate <= self.learning_rate
         ):
             raise ValueError("warm start final_learning_rate must be within [0, learning_rate]")
+
+    @property
+    def total_updates(self) -> int:
+        """Updates of this stage and the ones after it."""
+        return self.updates + sum(stage.updates for stage in self.stages)
+
+    def at(self, update: int) -> tuple[WarmStartOptions, float]:
+        """The stage that update number ``update`` (0-based, over all stages) belongs to, and the learning
+        rate of that update (linear within its stage).
+
+        :param update: 0 ≤ update < :attr:`total_updates`.
+        """
+        for stage in (self, *self.stages):
+            if update < stage.updates:
+                frac = update / max(stage.updates - 1, 1)
+                return stage, stage.learning_rate + frac * (stage.final_learning_rate - stage.learning_rate)
+            update -= stage.updates
+        raise IndexError(f"update {update} is past the warm start's {self.total_updates} updates")
+
+
+STAGE_FIELDS = ("updates", "batch_size", "learning_rate", "final_learning_rate", "max_grad_norm")
 
 
 def sample_episodes(
@@ -184,17 +220,17 @@ def warm_start(
     start = time.perf_counter() - elapsed
     policy.set_training_mode(True)
     summary: dict[str, Any] = {"updates": first, "resumed_at": first}
-    for update in range(first, options.updates):
-        frac = update / max(options.updates - 1, 1)
-        lr = options.learning_rate + frac * (options.final_learning_rate - options.learning_rate)
+    total = options.total_updates
+    for update in range(first, total):
+        stage, lr = options.at(update)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        g, z = sample_episodes(config, options.batch_size, generator, policy.device)
+        g, z = sample_episodes(config, stage.batch_size, generator, policy.device)
         returns, arrived = unrolled_return(policy, config, g, z)
         loss = -returns.mean()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(params, options.max_grad_norm)
+        torch.nn.utils.clip_grad_norm_(params, stage.max_grad_norm)
         optimizer.step()
         summary = {
             "updates": update + 1,
@@ -203,8 +239,8 @@ def warm_start(
             "p_fail_batch": float(1.0 - arrived.float().mean()),
             "seconds": round(time.perf_counter() - start, 1),
         }
-        if (update + 1) % log_every == 0 or update + 1 == options.updates:
-            if checkpoint is not None and update + 1 < options.updates:
+        if (update + 1) % log_every == 0 or update + 1 == total:
+            if checkpoint is not None and update + 1 < total:
                 save_checkpoint(checkpoint, policy, optimizer, generator, update + 1, summary["seconds"])
             if log is not None:
                 log(update + 1, summary)
