@@ -23,11 +23,22 @@ class ChannelLayer(nn.Module):
     (``obs["noise"]`` of :class:`~effcomm.envs.GuideScoutEnv`), so the layer holds no SNR and a policy
     built on it is right at whatever SNR the environment runs. Complex symbols are real tensors whose
     last axis is (Re, Im); the gradient flows from m̂ back into the transmitter.
+
+    :param gradient: let the gradient through (Eq. 13). False stops it at the channel: m̂ is computed
+        from a detached m, so nothing downstream of the channel (the scout, a loss on the scout's moves)
+        trains the transmitter — the RIAL side of the DIAL-versus-RIAL question.
     """
+
+    def __init__(self, gradient: bool = True) -> None:
+        super().__init__()
+        self.gradient = bool(gradient)
 
     def forward(self, m: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         """:param m: ``(..., 2)`` transmitted symbols. :param z: ``(..., 2)`` the environment's noise."""
-        return project_disk(m) + z
+        return project_disk(m if self.gradient else m.detach()) + z
+
+    def extra_repr(self) -> str:
+        return "" if self.gradient else "gradient=False"
 
 
 class AWGNChannelLayer(nn.Module):

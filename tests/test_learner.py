@@ -317,3 +317,40 @@ def test_recipe_options_train() -> None:
 def test_bad_warm_start_stage_is_refused(stage: object) -> None:
     with pytest.raises(ValueError, match="warm start"):
         WarmStartOptions(updates=2, stages=(stage,))
+
+
+def guide_gradient(channel_gradient: bool, detach_message: bool) -> float:
+    """Size of the guide's gradient of the actor loss (Eq. 13) on one batch of start observations."""
+    env = GuideScoutVecEnv(SMALL, n_envs=16, seed=0)
+    model = RMADDPG(
+        "MultiInputPolicy",
+        env,
+        seed=0,
+        learning_starts=10**9,
+        policy_kwargs={"channel_gradient": channel_gradient},
+    )
+    policy = model.policy
+    obs = policy._obs_tensors(env.reset())
+    hid = policy.initial_hidden(16)
+    model.actor_loss(obs, hid.b1, hid.b2, hid.h, detach_message=detach_message).backward()
+    return float(sum(p.grad.abs().sum() for p in policy.guide_net.parameters() if p.grad is not None))
+
+
+def test_channel_gradient_off_stops_the_gradient_at_the_channel(tmp_path: Path) -> None:
+    # Through the scout only (the message fed to the critic detached): all of it crosses the channel.
+    assert guide_gradient(True, detach_message=True) > 0
+    assert guide_gradient(False, detach_message=True) == 0
+    # The critic's direct dependence on m still trains the guide.
+    assert guide_gradient(False, detach_message=False) > 0
+    # A warm start through the unrolled game cannot train the guide without it; the option is saved.
+    env = GuideScoutVecEnv(SMALL, n_envs=4, seed=0)
+    model = RMADDPG(
+        "MultiInputPolicy", env, seed=0, learning_starts=10**9, policy_kwargs={"channel_gradient": False}
+    )
+    before = [p.detach().clone() for p in model.policy.guide_net.parameters()]
+    warm_start(model.policy, SMALL, WarmStartOptions(updates=3, batch_size=32), seed=1)
+    assert all(torch.equal(a, b) for a, b in zip(before, model.policy.guide_net.parameters(), strict=True))
+    model.save(tmp_path / "m.zip")
+    assert RMADDPG.load(tmp_path / "m.zip").policy.channel_gradient is False
+    with pytest.raises(ValueError, match="channel_gradient"):
+        RMADDPG("MultiInputPolicy", env, policy_kwargs={"channel_gradient": "no"})

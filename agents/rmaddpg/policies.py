@@ -105,6 +105,11 @@ class RMADDPGPolicy(BasePolicy):
     :param context: whether the scout receives ξ (False: the no-context ablation).
     :param critic_mhat: also feed the critic the received symbol m̂ (Eq. 12's o₂ includes it; False:
         the critic sees the state and both actions only).
+    :param channel_gradient: let the critic's gradient reach the guide through the scout and the
+        differentiable channel (Eq. 13; the paper). False stops it at the channel
+        (:class:`~effcomm.torch_channel.ChannelLayer` ``gradient=False``): the guide then learns only from
+        the critic's direct dependence on m (the joint action), and a warm start through the unrolled game
+        does not train it at all.
     :param net_arch: feed-forward widths before each GRU cell (Table I: ``[64, 64]``).
     :param gru_size: GRU cell width (Table I: 64).
     :param negative_slope: leaky-ReLU slope.
@@ -127,6 +132,7 @@ class RMADDPGPolicy(BasePolicy):
         snr_db: float | None = None,
         context: bool = True,
         critic_mhat: bool = False,
+        channel_gradient: bool = True,
         net_arch: list[int] | tuple[int, ...] = (64, 64),
         gru_size: int = 64,
         negative_slope: float = 0.01,
@@ -154,6 +160,9 @@ class RMADDPGPolicy(BasePolicy):
         self.k = float(k if k is not None else max(self.height, self.width) / 16.0)
         self.context = bool(context)
         self.critic_mhat = bool(critic_mhat)
+        if not isinstance(channel_gradient, bool):
+            raise ValueError(f"channel_gradient must be true or false, got {channel_gradient!r}")
+        self.channel_gradient = channel_gradient
         self.net_arch = tuple(int(w) for w in net_arch)
         self.gru_size = int(gru_size)
         self.negative_slope = float(negative_slope)
@@ -184,7 +193,7 @@ class RMADDPGPolicy(BasePolicy):
         for online, target in self.target_pairs():
             target.load_state_dict(online.state_dict())
             target.requires_grad_(False)
-        self.channel = ChannelLayer()
+        self.channel = ChannelLayer(gradient=self.channel_gradient)
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -212,6 +221,7 @@ class RMADDPGPolicy(BasePolicy):
             k=self.k,
             context=self.context,
             critic_mhat=self.critic_mhat,
+            channel_gradient=self.channel_gradient,
             net_arch=list(self.net_arch),
             gru_size=self.gru_size,
             negative_slope=self.negative_slope,
