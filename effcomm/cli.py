@@ -53,21 +53,22 @@ def add_config_arguments(p: argparse.ArgumentParser, defaults: bool = True) -> N
     for f in dataclasses.fields(GuideScoutConfig):
         flag = "--" + f.name.replace("_", "-")
         text = f.metadata.get("help", f.name)
-        if hints[f.name] is bool:
+        if hints[f.name] is bool:  # a switch: --no-NAME turns on-by-default fields off, --NAME the others
             p.add_argument(
-                "--no-" + f.name.replace("_", "-"),
+                ("--no-" if f.default else "--") + f.name.replace("_", "-"),
                 dest=f.name,
                 action="store_const",
-                const=False,
+                const=not f.default,
                 default=f.default if defaults else None,
                 help=text,
             )
             continue
-        choices = typing.get_args(hints[f.name]) or None
-        kind = str if choices else hints[f.name]
+        extra = dict(f.metadata.get("argparse", {}))  # e.g. nargs/metavar/type of a non-scalar field
+        choices = None if extra else (typing.get_args(hints[f.name]) or None)
+        kind = extra.pop("type", str if choices else hints[f.name])
         default = f.default if defaults else None
         shown = f" (default {f.default})" if defaults else " (default: the env id's)"
-        p.add_argument(flag, type=kind, choices=choices, default=default, help=text + shown)
+        p.add_argument(flag, type=kind, choices=choices, default=default, help=text + shown, **extra)
 
 
 def config_from_args(args: argparse.Namespace) -> GuideScoutConfig:
