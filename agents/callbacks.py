@@ -285,8 +285,7 @@ class BatchedEvalCallback(BaseCallback):
         policy = self.model.policy
         policy.set_training_mode(False)
         start = time.perf_counter()
-        batched = RMADDPGBatchedPolicy(policy)  # type: ignore[arg-type]
-        result = play_episodes(batched, self.config, self.n_episodes, self.eval_seed)
+        result = play_episodes(self.batched_policy(policy), self.config, self.n_episodes, self.eval_seed)
         row = {
             "timesteps": self.num_timesteps,
             "updates": getattr(self.model, "_n_updates", 0),
@@ -305,6 +304,11 @@ class BatchedEvalCallback(BaseCallback):
             self.record_images(policy)
         return row
 
+    def batched_policy(self, policy: Any) -> Any:
+        """The model's policy as the :class:`~effcomm.policies.BatchedPolicy` that is evaluated (R-MADDPG's
+        actors here; another learner's callback overrides it). :param policy: ``self.model.policy``."""
+        return RMADDPGBatchedPolicy(policy)
+
     def record_images(self, policy: Any) -> None:
         """Log the constellation and rollout pictures of ``policy`` (TensorBoard only).
 
@@ -313,8 +317,8 @@ class BatchedEvalCallback(BaseCallback):
         assert self.images is not None
         start = time.perf_counter()
         label = f"@ {self.num_timesteps} steps"
-        constellation = self.images.constellation(RMADDPGBatchedPolicy(policy), label)
-        rollout = self.images.rollout(RMADDPGBatchedPolicy(policy), label)
+        constellation = self.images.constellation(self.batched_policy(policy), label)
+        rollout = self.images.rollout(self.batched_policy(policy), label)
         self.logger.record("eval/constellation", Image(constellation, "HWC"), exclude=IMAGE_EXCLUDE)
         self.logger.record("eval/rollout", Image(rollout, "HWC"), exclude=IMAGE_EXCLUDE)
         self.logger.record("eval/image_seconds", time.perf_counter() - start, exclude=("stdout", "log"))

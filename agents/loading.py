@@ -202,8 +202,26 @@ def play_episodes(
     )
 
 
+def checkpoint_policy_module(path: str | Path) -> str | None:
+    """The module of the policy class an SB3 ``.zip`` was saved with (read from its ``data``), or None
+    when the file is missing or unreadable. :param path: the checkpoint."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data").decode("utf-8"))
+    except (zipfile.BadZipFile, EOFError, OSError, KeyError, UnicodeDecodeError, ValueError):
+        return None
+    policy = data.get("policy_class") if isinstance(data, dict) else None
+    module = policy.get("__module__") if isinstance(policy, dict) else None
+    return module if isinstance(module, str) else None
+
+
 def _is_zip(spec: str) -> bool:
-    return spec.endswith(".zip") or Path(spec).suffix == ".zip"
+    """A ``.zip`` that is R-MADDPG's, or that cannot be read (its error is this loader's); another
+    learner's readable zip is left to that learner's loader."""
+    if not (spec.endswith(".zip") or Path(spec).suffix == ".zip"):
+        return False
+    module = checkpoint_policy_module(spec)
+    return module is None or module == RMADDPG_POLICY_MODULE
 
 
 def register() -> None:

@@ -40,6 +40,8 @@ HYPERPARAMS = Path(__file__).with_name("hyperparams") / "rmaddpg.yml"
 #: Table I's R-MADDPG without the warm start (also what the RL Zoo route trains by default).
 HYPERPARAMS_PAPER = Path(__file__).with_name("hyperparams") / "rmaddpg_paper.yml"
 DEFAULT_ENV_ID = "effcomm/GuideScout-v0"
+#: ``--algo`` values: R-MADDPG (this module) and RecurrentPPO on the turn-taking face (agents.recurrentppo).
+ALGOS = ("rmaddpg", "recurrentppo")
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 #: Arguments of :class:`~agents.rmaddpg.RMADDPG` that are not hyperparameters (the run sets them).
@@ -84,6 +86,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
     :param parser: the (sub)parser.
     """
+    parser.add_argument("--algo", default="rmaddpg", help=f"learner: {' or '.join(ALGOS)} (default rmaddpg)")
     parser.add_argument("--env-id", default=None, help=f"registered env id (default {DEFAULT_ENV_ID})")
     add_config_arguments(parser, defaults=False)  # --snr-db, --steps-max, …, --no-context: GuideScoutConfig's
     parser.add_argument("--seed", type=int, default=0, help="seed of torch, numpy, episodes and noise")
@@ -97,7 +100,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override hyperparameters, e.g. noise_decay=3000 learning_rate=lin_1e-3_1e-4",
     )
-    parser.add_argument("--hyperparams-file", type=Path, default=HYPERPARAMS, help="zoo-style YAML file")
+    parser.add_argument(
+        "--hyperparams-file", type=Path, default=None, help="zoo-style YAML file (default: the algo's)"
+    )
     parser.add_argument(
         "--resume",
         type=Path,
@@ -262,9 +267,9 @@ def env_name(env_id: str) -> str:
     return env_id.split("/", 1)[-1]
 
 
-def next_run_dir(root: Path, env_id: str) -> Path:
-    """``root/rmaddpg/<EnvId>_<N>`` with ``N`` one more than the largest existing run number."""
-    base = root / "rmaddpg"
+def next_run_dir(root: Path, env_id: str, algo: str = "rmaddpg") -> Path:
+    """``root/<algo>/<EnvId>_<N>`` with ``N`` one more than the largest existing run number."""
+    base = root / algo
     prefix = env_name(env_id) + "_"
     numbers = [
         int(p.name[len(prefix) :])
@@ -303,6 +308,13 @@ def run(args: argparse.Namespace) -> int:
     :param args: parsed options.
     :raises ValueError: inconsistent configuration (refused before training starts).
     """
+    algo = getattr(args, "algo", "rmaddpg")
+    if algo not in ALGOS:
+        raise ValueError(f"unknown --algo {algo!r}; choose one of {', '.join(ALGOS)}")
+    if algo == "recurrentppo":
+        from agents.recurrentppo.train import run as run_recurrentppo
+
+        return run_recurrentppo(args)
     import numpy as np
     import stable_baselines3
     import torch
@@ -318,7 +330,7 @@ def run(args: argparse.Namespace) -> int:
     env_id = args.env_id or ("effcomm/GuideScoutNoContext-v0" if no_context else DEFAULT_ENV_ID)
     overrides: dict[str, Any] = {f: getattr(args, f) for f in GuideScoutConfig.__dataclass_fields__}
     config = config_for_env_id(env_id, **overrides)
-    params = load_hyperparams(env_id, Path(args.hyperparams_file), list(args.hyperparams))
+    params = load_hyperparams(env_id, Path(args.hyperparams_file or HYPERPARAMS), list(args.hyperparams))
     if args.timesteps is not None:
         params["n_timesteps"] = args.timesteps
     if args.n_envs is not None:
