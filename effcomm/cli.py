@@ -1,4 +1,4 @@
-"""``effcomm`` command line: ``eval``, ``curves``, ``rollout``, ``constellations``, ``train``.
+"""``effcomm`` command line: ``eval``, ``curves``, ``rollout``, ``constellations``, ``train``, ``sweep``.
 
 Bad input gives one line on stderr (``effcomm: error: …``) and exit code 2, never a traceback.
 """
@@ -44,13 +44,16 @@ def _nonneg_int(text: str) -> int:
     return value
 
 
-def add_config_arguments(p: argparse.ArgumentParser, defaults: bool = True) -> None:
+def add_config_arguments(p: argparse.ArgumentParser, defaults: bool = True, skip: Sequence[str] = ()) -> None:
     """One flag per field of :class:`GuideScoutConfig` (``--snr-db``, ``--steps-max``, ``--height``, …,
     ``--no-context``), with the field's type, default and help: the config is the one place they are
     written. :param p: the (sub)parser. :param defaults: show the dataclass defaults; False leaves every
-    flag ``None`` when absent (``effcomm train`` then takes the env id's values)."""
+    flag ``None`` when absent (``effcomm train`` then takes the env id's values). :param skip: fields
+    that get no flag here (a sweep takes lists of them)."""
     hints = typing.get_type_hints(GuideScoutConfig)
     for f in dataclasses.fields(GuideScoutConfig):
+        if f.name in skip:
+            continue
         flag = "--" + f.name.replace("_", "-")
         text = f.metadata.get("help", f.name)
         if hints[f.name] is bool:  # a switch: --no-NAME turns on-by-default fields off, --NAME the others
@@ -71,12 +74,13 @@ def add_config_arguments(p: argparse.ArgumentParser, defaults: bool = True) -> N
         p.add_argument(flag, type=kind, choices=choices, default=default, help=text + shown, **extra)
 
 
-def config_from_args(args: argparse.Namespace) -> GuideScoutConfig:
+def config_from_args(args: argparse.Namespace, skip: Sequence[str] = ()) -> GuideScoutConfig:
     """The :class:`GuideScoutConfig` the flags of :func:`add_config_arguments` name (validated there).
 
-    :param args: parsed options.
+    :param args: parsed options. :param skip: fields left at their defaults (no flag of their own).
     """
-    return GuideScoutConfig(**{f.name: getattr(args, f.name) for f in dataclasses.fields(GuideScoutConfig)})
+    names = [f.name for f in dataclasses.fields(GuideScoutConfig) if f.name not in skip]
+    return GuideScoutConfig(**{name: getattr(args, name) for name in names})
 
 
 def _progress(args: argparse.Namespace) -> bool:
@@ -136,6 +140,8 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--max-points", type=_positive_int, default=6000, help="messages drawn per panel at most")
     p.add_argument("--out", default="results/constellations.png", help="output PNG")
 
+    _add_sweep_parser(sub)
+
     p = sub.add_parser("train", help="train R-MADDPG (writes runs/rmaddpg/<EnvId>_<N>/)")
     if with_train:
         try:
@@ -145,6 +151,60 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
         else:
             add_arguments(p)
     return parser
+
+
+def _add_backend_arguments(p: argparse.ArgumentParser, workers: str) -> None:
+    p.add_argument(
+        "--backend", choices=("local", "ray"), default="local", help="where to run (default local)"
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster: auto, HOST:PORT or ray://HOST:PORT (default RAY_ADDRESS, else a local instance)",
+    )
+    p.add_argument("--workers", type=_positive_int, default=None, help=workers)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
+    from effcomm.sweep import TRAIN_LOG_FOLDER
+
+    p = sub.add_parser("sweep", help="evaluate or train over a grid of points, here or on Ray")
+    grid = p.add_subparsers(dest="sweep_command", required=True, parser_class=_Parser)
+
+    e = grid.add_parser("eval", help="P_fail at every (policy, snr_db, steps_max): one CSV row each")
+    e.add_argument("--policies", nargs="+", required=True, help="policy specs (name:key=value) or model.zip")
+    e.add_argument("--snr-db", type=float, nargs="+", required=True, help="SNRs (dB)")
+    e.add_argument("--steps-max", type=_positive_int, nargs="+", required=True, help="episode lengths")
+    add_config_arguments(e, skip=("snr_db", "steps_max"))
+    e.add_argument("--episodes", type=_positive_int, default=1_000_000, help="episodes per point (1,000,000)")
+    e.add_argument("--seed", type=_nonneg_int, default=0, help="seed (default 0)")
+    e.add_argument(
+        "--chunk-size", type=_positive_int, default=65536, help="episodes per task (whole blocks of 4096)"
+    )
+    e.add_argument("--out", required=True, metavar="FILE.csv", help="the CSV (written atomically)")
+    _add_backend_arguments(e, "local: worker processes per point (default 1); ray: CPUs of a local instance")
+
+    t = grid.add_parser("train", help="one effcomm train run per (snr_db, steps_max, seed); resumable")
+    t.add_argument("--snr-db", type=float, nargs="+", required=True, help="SNRs (dB)")
+    t.add_argument("--steps-max", type=_positive_int, nargs="+", required=True, help="episode lengths")
+    t.add_argument("--seeds", type=_nonneg_int, nargs="+", required=True, help="seeds")
+    t.add_argument(
+        "--context",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the scout observes ξ (--no-context: the ablation)",
+    )
+    t.add_argument("--env-id", default=None, help="env id (default effcomm/GuideScout-v0, or its NoContext)")
+    t.add_argument(
+        "--hyperparams", nargs="+", default=[], metavar="KEY=VALUE", help="passed to effcomm train"
+    )
+    t.add_argument("--hyperparams-file", default=None, help="passed to effcomm train")
+    t.add_argument("--threads", type=_positive_int, default=1, help="torch threads per run (Ray: its CPUs)")
+    t.add_argument(
+        "--log-folder", default=TRAIN_LOG_FOLDER, help=f"root of the run folders (default {TRAIN_LOG_FOLDER})"
+    )
+    _add_backend_arguments(t, "ray: CPUs of a local instance (local runs go one after the other)")
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
@@ -220,6 +280,64 @@ def _cmd_constellations(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from effcomm import sweep
+
+    def emit(record: dict) -> None:
+        print(json.dumps(record), flush=True)
+
+    if args.sweep_command == "eval":
+        from effcomm.evaluation import check_counts
+
+        points = sweep.eval_points(
+            args.policies, args.snr_db, args.steps_max, config_from_args(args, skip=("snr_db", "steps_max"))
+        )
+        check_counts(args.episodes, args.seed, args.chunk_size, 1)
+        backend = sweep.make_backend(args.backend, args.address, args.workers)
+        try:
+            results = sweep.sweep_eval(
+                points,
+                args.episodes,
+                args.seed,
+                backend,
+                chunk_size=args.chunk_size,
+                progress=_progress(args),
+                on_result=lambda r: emit(r.to_dict()),
+            )
+        finally:
+            backend.close()
+        sweep.write_csv(args.out, results)
+        return 0
+    jobs = sweep.train_jobs(
+        args.snr_db,
+        args.steps_max,
+        args.seeds,
+        context=args.context,
+        env_id=args.env_id,
+        hyperparams=args.hyperparams,
+        hyperparams_file=args.hyperparams_file,
+        threads=args.threads,
+        log_folder=args.log_folder,
+    )
+    if args.workers is not None and args.backend == "local":
+        raise ValueError("--workers is for --backend ray (local runs go one after the other)")
+    backend = sweep.make_backend(args.backend, args.address, args.workers)
+    try:
+        records = sweep.sweep_train(jobs, backend, progress=_progress(args), on_record=emit)
+    finally:
+        backend.close()
+    failed = [r for r in records if r["status"] == "failed"]
+    if failed:
+        first = failed[0]
+        print(
+            f"effcomm: error: {len(failed)} of {len(records)} runs failed "
+            f"(first: {first['run_dir']}: {first['error']}; see its {sweep.TRAIN_LOG})",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     if getattr(args, "_train_missing", None):
         raise ValueError(f"training is unavailable: {args._train_missing}")
@@ -244,6 +362,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "rollout": _cmd_rollout,
         "constellations": _cmd_constellations,
         "train": _cmd_train,
+        "sweep": _cmd_sweep,
     }
     try:
         return commands[args.command](args)

@@ -68,15 +68,20 @@ def sweep(
     return results
 
 
-def results_csv(results: Sequence[EvalResult]) -> str:
-    """CSV text of a list of results, one row each (columns :data:`CSV_FIELDS`)."""
+def results_csv(results: Sequence[EvalResult], fields: Sequence[str] = CSV_FIELDS) -> str:
+    """CSV text of a list of results, one row each.
+
+    :param results: the rows.
+    :param fields: the columns (:data:`CSV_FIELDS` by default; fields of the game config, such as ``k``
+        or ``context``, may be named too).
+    """
     buf = io.StringIO()
     writer = csv.writer(buf)
-    writer.writerow(CSV_FIELDS)
+    writer.writerow(fields)
     for r in results:
-        d = r.to_dict()
+        d = {**r.config, **r.to_dict()}
         d["ci95_lo"], d["ci95_hi"] = r.ci95
-        writer.writerow([d[f] for f in CSV_FIELDS])
+        writer.writerow([d[f] for f in fields])
     return buf.getvalue()
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal, overload
@@ -98,12 +98,64 @@ def episode_chunks(episodes: int, chunk_size: int, workers: int = 1) -> Iterator
         block += size
 
 
-def _worker(args: tuple[str, GuideScoutConfig, int, int, int]) -> EpisodeOutcomes:
-    spec, config, seed, start, stop = args
+#: One unit of evaluation work: ``(policy spec, config, seed, start, stop)``, the episodes ``start … stop-1``.
+Chunk = tuple[str, GuideScoutConfig, int, int, int]
+
+
+def play_chunk(job: Chunk) -> EpisodeOutcomes:
+    """Play one chunk with a policy built from its spec (what a worker process, or a Ray task of
+    :mod:`effcomm.sweep`, runs).
+
+    :param job: ``(spec, config, seed, start, stop)``; ``start`` is a multiple of the block size.
+    """
+    spec, config, seed, start, stop = job
     return run_episodes(make_policy(spec), config, seed, start, stop)
 
 
-def _check_counts(episodes: int, seed: int, chunk_size: int, workers: int) -> None:
+def summarize(
+    spec: str, config: GuideScoutConfig, seed: int, parts: Sequence[EpisodeOutcomes], seconds: float
+) -> tuple[EvalResult, EpisodeOutcomes]:
+    """The :class:`EvalResult` of a run from its chunks' outcomes, concatenated in episode order (the one
+    aggregation, so that a result never depends on how the episodes were split or where they were played).
+
+    :param spec: the policy's name in the result.
+    :param config: the game the episodes were played in.
+    :param seed: their seed.
+    :param parts: the outcomes of consecutive chunks covering episodes ``0 … episodes-1``, in order.
+    :param seconds: the time the run took (reported, never part of a comparison).
+    """
+    outcomes = EpisodeOutcomes(
+        steps=np.concatenate([o.steps for o in parts]),
+        arrived=np.concatenate([o.arrived for o in parts]),
+        power_sum=np.concatenate([o.power_sum for o in parts]),
+        power_max=np.concatenate([o.power_max for o in parts]),
+    )
+    episodes = len(outcomes.arrived)
+    failures = int(episodes - np.count_nonzero(outcomes.arrived))
+    total_steps = int(outcomes.steps.sum())
+    result = EvalResult(
+        policy=str(spec),
+        snr_db=config.snr_db,
+        steps_max=config.steps_max,
+        episodes=int(episodes),
+        seed=int(seed),
+        failures=failures,
+        p_fail=failures / episodes,
+        ci95=wilson_interval(failures, episodes),
+        mean_steps=total_steps / episodes,
+        mean_power=float(np.sum(outcomes.power_sum)) / max(total_steps, 1),
+        max_power=float(outcomes.power_max.max()),
+        seconds=seconds,
+        config=config.to_dict(),
+    )
+    return result, outcomes
+
+
+def check_counts(episodes: int, seed: int, chunk_size: int, workers: int) -> None:
+    """One-line ``ValueError`` unless the counts of a run are integers in range.
+
+    :param episodes: >= 1. :param seed: >= 0. :param chunk_size: >= 1. :param workers: >= 1.
+    """
     for name, value, low in (
         ("episodes", episodes, 1),
         ("chunk_size", chunk_size, 1),
@@ -178,7 +230,7 @@ def failure_probability(
         chunk's episode range ``(start, stop)`` before it is played, it returns the ``on_step`` hook of
         that chunk's :func:`~effcomm.runner.run_episodes` (whose ``game.ids`` are relative to ``start``).
     """
-    _check_counts(episodes, seed, chunk_size, workers)
+    check_counts(episodes, seed, chunk_size, workers)
     t0 = time.perf_counter()
     spec = policy if isinstance(policy, str) else getattr(policy, "name", type(policy).__name__)
     if isinstance(policy, str):
@@ -207,40 +259,18 @@ def failure_probability(
                     bar.update(stop - start)
         else:
             assert isinstance(policy, str)
-            jobs = [(policy, config, seed, start, stop) for start, stop in ranges]
+            jobs: list[Chunk] = [(policy, config, seed, start, stop) for start, stop in ranges]
             warm_up = getattr(policy_obj, "warm_up", None)
             if callable(warm_up):
                 warm_up(config)  # e.g. compiled kernels, loaded once here and inherited by the workers
             init = _tune_malloc if tune_malloc else None
             with ProcessPoolExecutor(max_workers=workers, initializer=init) as pool:
-                for (start, stop), out in zip(ranges, pool.map(_worker, jobs), strict=True):
+                for (start, stop), out in zip(ranges, pool.map(play_chunk, jobs), strict=True):
                     parts.append(out)
                     if bar is not None:
                         bar.update(stop - start)
     finally:
         if bar is not None:
             bar.close()
-    outcomes = EpisodeOutcomes(
-        steps=np.concatenate([o.steps for o in parts]),
-        arrived=np.concatenate([o.arrived for o in parts]),
-        power_sum=np.concatenate([o.power_sum for o in parts]),
-        power_max=np.concatenate([o.power_max for o in parts]),
-    )
-    failures = int(episodes - np.count_nonzero(outcomes.arrived))
-    total_steps = int(outcomes.steps.sum())
-    result = EvalResult(
-        policy=str(spec),
-        snr_db=config.snr_db,
-        steps_max=config.steps_max,
-        episodes=int(episodes),
-        seed=int(seed),
-        failures=failures,
-        p_fail=failures / episodes,
-        ci95=wilson_interval(failures, episodes),
-        mean_steps=total_steps / episodes,
-        mean_power=float(np.sum(outcomes.power_sum)) / max(total_steps, 1),
-        max_power=float(outcomes.power_max.max()),
-        seconds=time.perf_counter() - t0,
-        config=config.to_dict(),
-    )
+    result, outcomes = summarize(str(spec), config, seed, parts, time.perf_counter() - t0)
     return (result, outcomes) if return_outcomes else result
