@@ -1,0 +1,320 @@
+"""``effcomm train --algo recurrentppo``: sb3-contrib's RecurrentPPO on the turn-taking face.
+
+The options are ``effcomm train``'s (:func:`agents.train.add_arguments`); the hyperparameters come from
+``agents/hyperparams/recurrentppo.yml`` (rl-zoo style: ``default`` merged with the env id's section and the
+``--hyperparams KEY=VALUE`` overrides; keys are :class:`~sb3_contrib.RecurrentPPO`'s arguments and the
+run's own, :data:`RUN_KEYS`). A run writes ``<log-folder>/recurrentppo/<EnvId>_<N>/`` (or ``--run-dir``):
+
+* ``config.yml`` — env id, game, resolved hyperparameters, seed, streams, command relative to the project
+  root, commit and dirty files (:func:`agents.train.provenance`), versions, and at the end the wall time,
+  timesteps, updates and the final evaluation;
+* ``tb/`` — TensorBoard events (SB3's ``rollout/…`` and ``train/…``, the batched evaluations ``eval/…``);
+* ``evaluations.csv``, ``best_model.zip`` / ``best_model.json`` — every ``eval_freq`` timesteps the policy
+  plays ``eval_episodes`` episodes of stream ``seed + 2_000_000`` decentrally through the evaluator
+  (:class:`agents.callbacks.BatchedEvalCallback`);
+* ``checkpoints/recurrentppo_<steps>_steps.zip``, ``final_model.zip`` (``interrupted_model.zip`` after
+  Ctrl-C), all written atomically;
+* ``final_eval.json`` — the final model on ``final_eval_episodes`` held-out episodes of stream
+  ``seed + 3_000_000`` (never the figures' seed 0); ``scalars.csv`` — every TensorBoard scalar.
+
+Training episodes come from stream ``seed + 1_000_000``. A timestep is one turn of one sub-env (a game
+step is two). ``--resume`` is not offered for this learner (one-line error).
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from agents.callbacks import BatchedEvalCallback
+from agents.train import (
+    EVAL_STREAM_OFFSET,
+    HELDOUT_STREAM_OFFSET,
+    TRAIN_STREAM_OFFSET,
+    learning_rate_schedule,
+    parse_value,
+)
+
+ALGO = "recurrentppo"
+HYPERPARAMS = Path(__file__).resolve().parents[1] / "hyperparams" / "recurrentppo.yml"
+#: Arguments of :class:`~sb3_contrib.RecurrentPPO` that the run sets itself (not hyperparameters).
+NOT_HYPERPARAMS = {
+    "self",
+    "policy",
+    "env",
+    "tensorboard_log",
+    "verbose",
+    "seed",
+    "device",
+    "_init_setup_model",
+}
+#: Keys used by the training script itself.
+RUN_KEYS = {"n_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq", "final_eval_episodes"}
+#: Range checks of hyperparameters: key → (kind, low, high, low is exclusive); kind "int" or "float";
+#: ``None`` is accepted where the algorithm takes it (``clip_range_vf``, ``target_kl``).
+CHECKS: dict[str, tuple[str, float, float, bool]] = {
+    "n_steps": ("int", 2, math.inf, False),
+    "batch_size": ("int", 2, math.inf, False),
+    "n_epochs": ("int", 1, math.inf, False),
+    "gamma": ("float", 0.0, 1.0, True),
+    "gae_lambda": ("float", 0.0, 1.0, False),
+    "clip_range": ("float", 0.0, math.inf, True),
+    "clip_range_vf": ("float", 0.0, math.inf, True),
+    "ent_coef": ("float", 0.0, math.inf, False),
+    "vf_coef": ("float", 0.0, math.inf, False),
+    "max_grad_norm": ("float", 0.0, math.inf, True),
+    "target_kl": ("float", 0.0, math.inf, True),
+    "n_envs": ("int", 1, math.inf, False),
+    "n_timesteps": ("int", 1, math.inf, False),
+    "eval_episodes": ("int", 1, math.inf, False),
+    "eval_freq": ("int", 0, math.inf, False),
+    "checkpoint_freq": ("int", 0, math.inf, False),
+    "final_eval_episodes": ("int", 0, math.inf, False),
+}
+NULLABLE = {"clip_range_vf", "target_kl"}
+
+
+def algo_keys() -> set[str]:
+    """The hyperparameter keys passed to :class:`~sb3_contrib.RecurrentPPO` (read from its signature)."""
+    from sb3_contrib import RecurrentPPO
+
+    return set(inspect.signature(RecurrentPPO.__init__).parameters) - NOT_HYPERPARAMS
+
+
+def load_hyperparams(env_id: str, path: Path, overrides: list[str]) -> dict[str, Any]:
+    """``default`` merged with the env id's section and the ``KEY=VALUE`` overrides, checked.
+
+    :param env_id: registered env id. :param path: YAML file. :param overrides: ``KEY=VALUE`` strings.
+    :raises ValueError: unreadable file, unknown key, malformed override or value out of range.
+    """
+    try:
+        table = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"cannot read hyperparameters {path}: {exc}") from None
+    if not isinstance(table, dict):
+        raise ValueError(f"hyperparameters {path} must be a mapping with a 'default' key")
+    params: dict[str, Any] = dict(table.get("default") or {})
+    params.update(table.get(env_id) or {})
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"hyperparameter override must be KEY=VALUE, got {item!r}")
+        params[key.strip()] = parse_value(text)
+    unknown = sorted(set(params) - algo_keys() - RUN_KEYS)
+    if unknown:
+        raise ValueError(f"unknown hyperparameter(s) for recurrentppo: {', '.join(unknown)}")
+    validate(params)
+    return params
+
+
+def validate(params: dict[str, Any]) -> None:
+    """One-line ``ValueError`` for a hyperparameter out of range (:data:`CHECKS`), a malformed
+    ``learning_rate`` or ``policy_kwargs``, or an odd ``n_steps``.
+
+    :param params: resolved hyperparameters.
+    """
+    for key, (kind, low, high, exclusive) in CHECKS.items():
+        if key not in params or (key in NULLABLE and params[key] is None):
+            continue
+        value = params[key]
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        if kind == "int" and not (isinstance(value, int) and number):
+            raise ValueError(f"{key} must be an integer, got {value!r}")
+        if not (number and math.isfinite(value)):
+            raise ValueError(f"{key} must be a finite number, got {value!r}")
+        if value < low or value > high or (exclusive and value == low):
+            bound = (f"> {low:g}" if exclusive else f">= {low:g}") + (
+                f" and <= {high:g}" if high < math.inf else ""
+            )
+            raise ValueError(f"{key} must be {bound}, got {value!r}")
+    if params.get("n_steps", 2) % 2:
+        raise ValueError(f"n_steps must be even (a game step is two turns), got {params['n_steps']!r}")
+    learning_rate_schedule(params.get("learning_rate", 3e-4))
+    if not isinstance(params.get("policy_kwargs") or {}, dict):
+        raise ValueError(f"policy_kwargs must be a mapping, got {params['policy_kwargs']!r}")
+
+
+class RecurrentPPOEvalCallback(BatchedEvalCallback):
+    """:class:`~agents.callbacks.BatchedEvalCallback` playing the turn-taking policy's guide and scout."""
+
+    def batched_policy(self, policy: Any) -> Any:
+        """:param policy: the model's :class:`~agents.recurrentppo.policies.TurnLstmPolicy`."""
+        from agents.recurrentppo.loading import RecurrentPPOBatchedPolicy
+
+        return RecurrentPPOBatchedPolicy(policy)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train as ``args`` says (the options of :func:`agents.train.add_arguments`); return the exit status.
+
+    :param args: parsed options.
+    :raises ValueError: inconsistent configuration (refused before anything is written).
+    """
+    import numpy as np
+    import sb3_contrib
+    import stable_baselines3
+    import torch
+    from sb3_contrib import RecurrentPPO
+
+    from agents.callbacks import AtomicCheckpointCallback, save_atomic
+    from agents.recurrentppo.env import TurnTakingVecEnv
+    from agents.recurrentppo.policies import TurnLstmPolicy
+    from agents.train import DEFAULT_ENV_ID, export_scalars, next_run_dir, provenance, relative_command
+    from effcomm.envs.config import GuideScoutConfig
+    from effcomm.envs.vec_env import config_for_env_id
+    from effcomm.io import atomic_write_text
+
+    if args.resume is not None:
+        raise ValueError("--resume is not offered for --algo recurrentppo; start a new run")
+    if args.threads < 1:
+        raise ValueError(f"threads must be >= 1, got {args.threads}")
+    no_context = args.context is False
+    env_id = args.env_id or ("effcomm/GuideScoutNoContext-v0" if no_context else DEFAULT_ENV_ID)
+    overrides: dict[str, Any] = {f: getattr(args, f) for f in GuideScoutConfig.__dataclass_fields__}
+    config = config_for_env_id(env_id, **overrides)
+    params = load_hyperparams(env_id, Path(args.hyperparams_file or HYPERPARAMS), list(args.hyperparams))
+    if args.timesteps is not None:
+        params["n_timesteps"] = args.timesteps
+    if args.n_envs is not None:
+        params["n_envs"] = args.n_envs
+    validate(params)
+    for key in ("n_timesteps", "n_envs", "eval_episodes"):
+        if key not in params:
+            raise ValueError(f"{key} must be given (hyperparameter file or option)")
+    n_envs = int(params["n_envs"])
+    keys = algo_keys()
+    algo_kwargs = {k: v for k, v in params.items() if k in keys}
+    algo_kwargs["learning_rate"] = learning_rate_schedule(params.get("learning_rate", 3e-4))
+    algo_kwargs["policy_kwargs"] = {**(params.get("policy_kwargs") or {}), "k": config.k}
+
+    torch.set_num_threads(args.threads)
+    env = TurnTakingVecEnv(config, n_envs=n_envs, seed=args.seed, stream_offset=TRAIN_STREAM_OFFSET)
+    try:  # constructing the model checks the policy's arguments before anything is written
+        model = RecurrentPPO(
+            TurnLstmPolicy,
+            env,
+            seed=args.seed,
+            verbose=max(args.verbose - 1, 0),
+            device=args.device,
+            **algo_kwargs,
+        )
+    except (TypeError, AssertionError, RuntimeError) as exc:
+        raise ValueError(f"bad recurrentppo hyperparameters: {str(exc).splitlines()[0]}") from None
+
+    run_dir = (
+        Path(args.run_dir) if args.run_dir is not None else next_run_dir(Path(args.log_folder), env_id, ALGO)
+    )
+    run_dir.mkdir(parents=True, exist_ok=True)
+    model.tensorboard_log = str(run_dir)
+    record: dict[str, Any] = {
+        "algo": ALGO,
+        "env_id": env_id,
+        "env": config.to_dict(),
+        "seed": args.seed,
+        "hyperparams": params,
+        "face": "agents.recurrentppo.env.TurnTakingVecEnv (a timestep is one turn; a game step is two)",
+        "train_stream_seed": args.seed + TRAIN_STREAM_OFFSET,
+        "eval_stream_seed": args.seed + EVAL_STREAM_OFFSET,
+        "heldout_stream_seed": args.seed + HELDOUT_STREAM_OFFSET,
+        "command": relative_command(sys.argv),
+        "threads": args.threads,
+        "device": str(model.device),
+        **provenance(),
+        "versions": {
+            "python": sys.version.split()[0],
+            "torch": str(torch.__version__),
+            "stable_baselines3": stable_baselines3.__version__,
+            "sb3_contrib": sb3_contrib.__version__,
+            "numpy": np.__version__,
+        },
+        "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    atomic_write_text(run_dir / "config.yml", yaml.safe_dump(record, sort_keys=False))
+
+    eval_freq = max(int(params.get("eval_freq", 0)) // n_envs, 1) if params.get("eval_freq") else 0
+    eval_cb = RecurrentPPOEvalCallback(
+        config,
+        n_episodes=int(params["eval_episodes"]),
+        seed=args.seed + EVAL_STREAM_OFFSET,
+        eval_freq=eval_freq,
+        log_dir=run_dir,
+        verbose=1 if args.verbose >= 1 else 0,
+    )
+    callbacks: list[Any] = [eval_cb]
+    if params.get("checkpoint_freq"):
+        callbacks.append(
+            AtomicCheckpointCallback(
+                save_freq=max(int(params["checkpoint_freq"]) // n_envs, 1),
+                save_path=str(run_dir / "checkpoints"),
+                name_prefix=ALGO,
+            )
+        )
+    status = 0
+    start = time.time()
+    try:
+        if args.progress:  # SB3's bar is tqdm.rich, which warns "rich is experimental/alpha" each run
+            import warnings
+
+            warnings.filterwarnings("ignore", message="rich is experimental")
+        model.learn(
+            total_timesteps=int(params["n_timesteps"]),
+            callback=callbacks,
+            tb_log_name="tb",
+            progress_bar=args.progress,
+        )
+        final = save_atomic(model, run_dir / "final_model.zip")
+    except KeyboardInterrupt:
+        final = save_atomic(model, run_dir / "interrupted_model.zip")
+        print(f"interrupted: saved {final}", file=sys.stderr)
+        status = 130
+    elapsed = time.time() - start
+    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    record["wall_seconds"] = round(elapsed, 1)
+    record["timesteps_done"] = int(model.num_timesteps)
+    record["timesteps_per_second"] = round(model.num_timesteps / max(elapsed, 1e-9), 1)
+    record["updates_done"] = int(model._n_updates)
+    record["episodes_started"] = int(env.next_episode)
+    record["best"] = eval_cb.best[0] if eval_cb.best else None
+    if status == 0 and params.get("final_eval_episodes"):
+        record["final_eval"] = final_evaluation(
+            model, config, int(params["final_eval_episodes"]), args.seed, run_dir
+        )
+    atomic_write_text(run_dir / "config.yml", yaml.safe_dump(record, sort_keys=False))
+    try:
+        export_scalars(run_dir)
+    except Exception as exc:  # noqa: BLE001 - the export is a convenience
+        print(f"warning: could not export scalars: {exc}", file=sys.stderr)
+    if args.verbose >= 1:
+        print(
+            f"{final} after {model.num_timesteps} timesteps, {model._n_updates} updates, {elapsed:.0f}s "
+            f"({record['timesteps_per_second']} timesteps/s); best eval p_fail {record['best']}; "
+            f"final model {record.get('final_eval')}; folder {run_dir}",
+            flush=True,
+        )
+    return status
+
+
+def final_evaluation(model: Any, config: Any, episodes: int, seed: int, run_dir: Path) -> dict[str, Any]:
+    """The final model on ``episodes`` held-out episodes (stream ``seed + HELDOUT_STREAM_OFFSET``, never
+    the figures' seed 0), played decentrally by the evaluator; written to ``final_eval.json``.
+
+    :param model: the trained model. :param config: the game. :param episodes: how many.
+    :param seed: the run's seed. :param run_dir: the run folder.
+    """
+    from agents.recurrentppo.loading import RecurrentPPOBatchedPolicy
+    from effcomm.evaluation import failure_probability
+    from effcomm.io import atomic_write_text
+
+    model.policy.set_training_mode(False)
+    policy = RecurrentPPOBatchedPolicy(model.policy, name="recurrentppo:final_model.zip")
+    out = failure_probability(policy, config, episodes, seed + HELDOUT_STREAM_OFFSET).to_dict()
+    atomic_write_text(run_dir / "final_eval.json", json.dumps(out, indent=2) + "\n")
+    return {key: out[key] for key in ("episodes", "failures", "p_fail", "ci95")}
