@@ -167,8 +167,6 @@ def _add_backend_arguments(p: argparse.ArgumentParser, workers: str) -> None:
 
 
 def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
-    from effcomm.sweep import TRAIN_LOG_FOLDER
-
     p = sub.add_parser("sweep", help="evaluate or train over a grid of points, here or on Ray")
     grid = p.add_subparsers(dest="sweep_command", required=True, parser_class=_Parser)
 
@@ -201,9 +199,7 @@ def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     )
     t.add_argument("--hyperparams-file", default=None, help="passed to effcomm train")
     t.add_argument("--threads", type=_positive_int, default=1, help="torch threads per run (Ray: its CPUs)")
-    t.add_argument(
-        "--log-folder", default=TRAIN_LOG_FOLDER, help=f"root of the run folders (default {TRAIN_LOG_FOLDER})"
-    )
+    t.add_argument("--log-folder", default=None, help="root of the run folders (default runs/sweep)")
     _add_backend_arguments(t, "ray: CPUs of a local instance (local runs go one after the other)")
 
 
@@ -317,7 +313,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         hyperparams=args.hyperparams,
         hyperparams_file=args.hyperparams_file,
         threads=args.threads,
-        log_folder=args.log_folder,
+        log_folder=args.log_folder or sweep.TRAIN_LOG_FOLDER,
     )
     if args.workers is not None and args.backend == "local":
         raise ValueError("--workers is for --backend ray (local runs go one after the other)")
