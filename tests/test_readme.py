@@ -39,7 +39,7 @@ SKIP: dict[str, str] = {
     "make test": "runs this test suite itself",
     "effcomm train": "trains R-MADDPG for minutes to hours; tests/test_train_cli.py runs it at tiny size",
     "effcomm sweep train": "trains one R-MADDPG run per point; tests/test_sweep.py runs it at tiny size",
-    "effcomm sweep eval --backend ray": "needs a Ray cluster; tests/test_sweep.py runs Ray on a local instance",
+    "effcomm sweep eval --backend ray": "needs a Ray cluster; tests/test_sweep.py runs a local Ray instance",
     "python -m agents.zoo": "RL Zoo's training, tuning and video scripts train or need a trained run",
     ".venv/bin/python -m agents.zoo": "as `python -m agents.zoo`",
     "python -m agents.zoo_report": "evaluates every zoo model on 10⁵ held-out episodes (minutes); "
