@@ -159,11 +159,20 @@ class Backend(Protocol):
         chunk_size: int,
         on_result: Callable[[int, EvalResult], None],
     ) -> list[EvalResult]:
-        """Evaluate every point (``on_result(index, result)`` as each finishes); results in grid order."""
+        """Evaluate every point; the results in grid order.
+
+        :param points: the grid. :param episodes: episodes per point. :param seed: their seed.
+        :param chunk_size: episodes per unit of work. :param on_result: ``on_result(index, result)`` as
+            each point finishes.
+        """
         ...
 
     def train(self, jobs: Sequence[TrainJob], on_done: Callable[[TrainJob, dict[str, Any]], None]) -> None:
-        """Run every job (``on_done(job, outcome of run_training)`` as each finishes)."""
+        """Run every job.
+
+        :param jobs: the runs. :param on_done: ``on_done(job, outcome)`` (:func:`run_training`'s) as each
+            run ends; an exception it raises stops the runs not yet finished.
+        """
         ...
 
     def close(self) -> None:
