@@ -31,7 +31,7 @@ def test_import_effcomm_registers_ids_without_heavy_modules():
     assert proc.returncode == 0, proc.stderr
     heavy, ids = json.loads(proc.stdout)
     assert heavy == []
-    assert ids == ["effcomm/GuideScout-v0", "effcomm/GuideScoutNoContext-v0", "effcomm/GuideScoutSmall-v0"]
+    assert ids == [f"effcomm/GuideScout{name}-v0" for name in ("", "NoContext", "SNR", "Small")]
 
 
 def _step_until_done(env, action):

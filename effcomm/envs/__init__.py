@@ -24,6 +24,9 @@ ENV_IDS: dict[str, dict[str, Any]] = {
     "effcomm/GuideScoutNoContext-v0": {"context": False},
     # A small world for smoke tests and quick experiments.
     "effcomm/GuideScoutSmall-v0": {"height": 32, "width": 32, "k": 4.0, "steps_max": 20, "snr_db": 10.0},
+    # One SNR-conditioned agent for every SNR of Fig. 1: each episode draws its SNR uniformly from
+    # [−10, 5) dB and both agents observe it (obs["snr_db"]); evaluate its checkpoint at any fixed --snr-db.
+    "effcomm/GuideScoutSNR-v0": {"snr_db_range": (-10.0, 5.0), "observe_snr": True},
 }
 
 

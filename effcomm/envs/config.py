@@ -30,6 +30,12 @@ class GuideScoutConfig:
         action; ``"before"`` uses ``u = g − p⁽ᵗ⁻¹⁾`` as in Algorithm 1's notation.
     :param context: whether the scout observes ξ (False is the paper's no-context ablation; ξ is then
         reported as 0).
+    :param snr_db_range: ``(lo, hi)`` in dB: each episode draws its own SNR uniformly from ``[lo, hi)``
+        (deterministically per episode, from its own stream, :mod:`effcomm.envs.streams`), and ``snr_db``
+        is not used. ``None`` (default): every episode has ``snr_db``.
+    :param observe_snr: both agents observe the episode's SNR (a system parameter both ends may know; the
+        scout still never sees g or z): the Gymnasium faces add ``obs["snr_db"]``, and with a range the
+        batched game's observations carry each row's SNR (``GuideObservation.snr_db``).
     """
 
     height: int = field(default=512, metadata={"help": "world height H (grid 0..H)"})
@@ -42,6 +48,16 @@ class GuideScoutConfig:
     )
     context: bool = field(
         default=True, metadata={"help": "the scout observes ξ (--no-context: the ablation)"}
+    )
+    snr_db_range: tuple[float, float] | None = field(
+        default=None,
+        metadata={
+            "help": "per-episode SNR drawn uniformly from [LO, HI) dB (replaces --snr-db)",
+            "argparse": {"nargs": 2, "type": float, "metavar": ("LO", "HI")},
+        },
+    )
+    observe_snr: bool = field(
+        default=False, metadata={"help": "both agents observe the episode's SNR (obs['snr_db'])"}
     )
 
     def __post_init__(self) -> None:
@@ -57,10 +73,23 @@ class GuideScoutConfig:
             raise ValueError(f"reward_distance must be 'after' or 'before', got {self.reward_distance!r}")
         if not isinstance(self.context, bool):
             raise ValueError(f"context must be a bool, got {self.context!r}")
+        object.__setattr__(self, "snr_db_range", _validate_range(self.snr_db_range))
+        if not isinstance(self.observe_snr, bool):
+            raise ValueError(f"observe_snr must be a bool, got {self.observe_snr!r}")
 
     @property
     def noise_var(self) -> float:
-        """σ_z²."""
+        """σ_z² of the fixed SNR.
+
+        :raises ValueError: with ``snr_db_range`` σ_z² differs per episode (read the episode's SNR from
+            the observation); a scheme that assumes one SNR refuses such a config instead of using
+            ``snr_db`` silently.
+        """
+        if self.snr_db_range is not None:
+            raise ValueError(
+                f"the SNR is drawn per episode from {list(self.snr_db_range)} dB (snr_db_range); "
+                "this scheme needs a fixed --snr-db"
+            )
         return noise_variance(self.snr_db)
 
     @property
@@ -74,3 +103,22 @@ class GuideScoutConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def _validate_range(value: Any) -> tuple[float, float] | None:
+    """``snr_db_range`` as ``(lo, hi)`` floats within the channel's SNRs with ``lo <= hi``, or None.
+
+    :param value: None or a pair of numbers (a list from YAML or the command line is accepted).
+    :raises ValueError: one line, for anything else.
+    """
+    if value is None:
+        return None
+    if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ValueError(f"snr_db_range must be a pair (lo, hi) of dB values, got {value!r}")
+    try:
+        lo, hi = (validate_snr_db(v) for v in value)
+    except ValueError as exc:
+        raise ValueError(f"snr_db_range {list(value)!r}: {exc}") from None
+    if not lo <= hi:
+        raise ValueError(f"snr_db_range needs lo <= hi, got {list(value)!r}")
+    return (lo, hi)

@@ -13,6 +13,11 @@ This is the one implementation of the game: the evaluator, the Gymnasium env
 (:mod:`effcomm.envs.guide_scout`) and the SB3 vector env (:mod:`effcomm.envs.vec_env`) are adapters over
 it, and the step's rules (move, ξ, arrival, reward) are the functions of :mod:`effcomm.envs.rules`.
 
+With ``config.snr_db_range`` every row has its own SNR (``snr_db``, given by the caller: :meth:`from_seed`
+draws the episodes' SNRs from their stream), which scales that row's noise; with ``config.observe_snr``
+both observations then carry the rows' SNRs (``snr_db``), a system parameter both agents may know. With a
+fixed SNR nothing changes: one scalar σ_z/√2 for every row, as before.
+
 The game owns the noise realisation (a :class:`~effcomm.envs.streams.NoiseSource`) and enforces the
 power constraint by projecting every message onto the unit disk. Termination is checked after each move
 (``‖g − p⁽ᵗ⁾‖∞ ≤ 0.5``; an episode whose treasure is the start cell still needs one step), truncation when
@@ -30,9 +35,25 @@ from effcomm.channel import AWGNChannel, project_unit_disk
 from effcomm.envs import rules
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.rules import linf
-from effcomm.envs.streams import NoiseSource, chunk_streams
+from effcomm.envs.streams import NoiseSource, chunk_snr_db, chunk_streams
 
-__all__ = ["EpisodeOutcomes", "GuideObservation", "GuideScoutGame", "ScoutObservation", "StepResult", "linf"]
+__all__ = [
+    "EpisodeOutcomes",
+    "GuideObservation",
+    "GuideScoutGame",
+    "ScoutObservation",
+    "StepResult",
+    "linf",
+    "noise_std_per_axis",
+]
+
+
+def noise_std_per_axis(snr_db: np.ndarray) -> np.ndarray:
+    """σ_z/√2 = √(10^(−SNR/10)/2) per row, the standard deviation of Re z and Im z (:mod:`effcomm.channel`).
+
+    :param snr_db: SNRs in dB ``(n,)``.
+    """
+    return np.sqrt(10.0 ** (-np.asarray(snr_db, dtype=np.float64) / 10.0) / 2.0)
 
 
 def _pairs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -42,12 +63,15 @@ def _pairs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 @dataclass
 class GuideObservation:
-    """o₁ for the running episodes: scout position (px, py) and treasure (gx, gy), each ``(n,)``."""
+    """o₁ for the running episodes: scout position (px, py) and treasure (gx, gy), each ``(n,)``; and, when
+    the config draws the SNR per episode and the agents observe it, each row's SNR in dB ``snr_db``
+    (otherwise None: the SNR is the config's ``snr_db``, known to every scheme through ``reset``)."""
 
     px: np.ndarray
     py: np.ndarray
     gx: np.ndarray
     gy: np.ndarray
+    snr_db: np.ndarray | None = None
 
     @property
     def p(self) -> np.ndarray:
@@ -63,12 +87,14 @@ class GuideObservation:
 @dataclass
 class ScoutObservation:
     """o₂ for the running episodes: received symbol ``mhat`` ``(n,)`` complex, own position (px, py),
-    and context bit ``xi`` ``(n,)`` bool. There is deliberately no treasure field."""
+    and context bit ``xi`` ``(n,)`` bool; ``snr_db`` as in :class:`GuideObservation`. There is
+    deliberately no treasure (and no noise) field."""
 
     mhat: np.ndarray
     px: np.ndarray
     py: np.ndarray
     xi: np.ndarray
+    snr_db: np.ndarray | None = None
 
     @property
     def p(self) -> np.ndarray:
@@ -116,19 +142,32 @@ class GuideScoutGame:
     :param g: integer treasure positions ``(n, 2)``.
     :param noise: the source of the channel's standard normals.
     :param compute_reward: compute Eqs. (9)–(11) in :meth:`move` (evaluations switch it off).
+    :param snr_db: each row's SNR in dB ``(n,)``; required when ``config.snr_db_range`` is set, refused
+        otherwise (the config's ``snr_db`` is every row's).
     """
 
     def __init__(
-        self, config: GuideScoutConfig, g: np.ndarray, noise: NoiseSource, compute_reward: bool = True
+        self,
+        config: GuideScoutConfig,
+        g: np.ndarray,
+        noise: NoiseSource,
+        compute_reward: bool = True,
+        snr_db: np.ndarray | None = None,
     ) -> None:
         g = np.asarray(g)
         if g.ndim != 2 or g.shape[1] != 2:
             raise ValueError(f"g must have shape (n, 2), got {g.shape}")
+        n = g.shape[0]
         self.config = config
-        self.channel = AWGNChannel(config.snr_db)
+        self._channel = AWGNChannel(config.snr_db)
+        #: Each row's SNR (dB) when the config draws it per episode, else None.
+        self.snr_db: np.ndarray | None = self._check_snr(snr_db, n)
+        #: σ_z/√2: one float (fixed SNR) or one per row (``snr_db_range``).
+        self.noise_std: float | np.ndarray = (
+            self._channel.noise_std_per_axis if self.snr_db is None else noise_std_per_axis(self.snr_db)
+        )
         self.noise = noise
         self.compute_reward = compute_reward
-        n = g.shape[0]
         self.outcomes = EpisodeOutcomes.empty(n)
         self.t = 0  # calls of move() since the game was made
         # Working arrays for the running episodes only.
@@ -150,11 +189,39 @@ class GuideScoutGame:
         self._n_finished = 0
         self._turn = 0  # 0: guide's turn, 1: scout's turn
 
+    def _check_snr(self, snr_db: np.ndarray | None, n: int) -> np.ndarray | None:
+        """The rows' SNRs as a float64 ``(n,)`` array (None for a fixed-SNR config); see ``__init__``."""
+        if self.config.snr_db_range is None:
+            if snr_db is not None:
+                raise ValueError("per-row SNRs need a config with snr_db_range (a fixed SNR is the config's)")
+            return None
+        if snr_db is None:
+            raise ValueError("this config draws the SNR per episode (snr_db_range): give each row's snr_db")
+        out = np.array(snr_db, dtype=np.float64).reshape(-1)
+        if out.shape != (n,):
+            raise ValueError(f"snr_db must have shape ({n},), got {np.shape(snr_db)}")
+        return out
+
+    @property
+    def channel(self) -> AWGNChannel:
+        """The channel of a fixed-SNR game.
+
+        :raises ValueError: with ``snr_db_range`` each row has its own (see :attr:`noise_std`).
+        """
+        if self.snr_db is not None:
+            raise ValueError("each row has its own SNR (snr_db_range): use game.snr_db / game.noise_std")
+        return self._channel
+
+    def _observed_snr(self) -> np.ndarray | None:
+        return self.snr_db if self.config.observe_snr else None
+
     @classmethod
     def from_seed(
         cls, config: GuideScoutConfig, seed: int, start: int, stop: int, compute_reward: bool = True
     ) -> GuideScoutGame:
-        """Episodes ``start … stop-1`` of ``seed`` (``start`` on a block boundary), as the evaluator has them.
+        """Episodes ``start … stop-1`` of ``seed`` (``start`` on a block boundary), as the evaluator has them
+        (with ``snr_db_range``, each episode's SNR from its own stream,
+        :func:`~effcomm.envs.streams.chunk_snr_db`).
 
         :param config: parameters.
         :param seed: run seed.
@@ -163,7 +230,9 @@ class GuideScoutGame:
         :param compute_reward: see the class docstring.
         """
         g, noise = chunk_streams(seed, start, stop, config.height, config.width)
-        return cls(config, g, noise, compute_reward=compute_reward)
+        rng = config.snr_db_range
+        snr = None if rng is None else chunk_snr_db(seed, start, stop, rng)
+        return cls(config, g, noise, compute_reward=compute_reward, snr_db=snr)
 
     @property
     def n_running(self) -> int:
@@ -199,8 +268,8 @@ class GuideScoutGame:
         return rules.context_bit(dist_inf, self.config.k, self.config.context)
 
     def guide_observation(self) -> GuideObservation:
-        """o₁⁽ᵗ⁾ = (p⁽ᵗ⁻¹⁾, g) for the running episodes."""
-        return GuideObservation(self.px, self.py, self.gx, self.gy)
+        """o₁⁽ᵗ⁾ = (p⁽ᵗ⁻¹⁾, g) for the running episodes (and their SNRs, see :class:`GuideObservation`)."""
+        return GuideObservation(self.px, self.py, self.gx, self.gy, self._observed_snr())
 
     def transmit(self, m: np.ndarray) -> np.ndarray:
         """Apply the channel to the guide's messages and return m̂ (complex, one per running episode).
@@ -232,7 +301,7 @@ class GuideScoutGame:
         else:
             eps = self.noise.draw(self.ids)
         self.last_eps = eps
-        sd = self.channel.noise_std_per_axis  # z = (σ_z/√2)·ε per axis (effcomm.channel)
+        sd = self.noise_std  # z = (σ_z/√2)·ε per axis (effcomm.channel); per row with snr_db_range
         mhat = np.empty_like(m)
         mhat.real = m.real + sd * eps[:, 0]
         mhat.imag = m.imag + sd * eps[:, 1]
@@ -244,7 +313,7 @@ class GuideScoutGame:
         """o₂⁽ᵗ⁾ = (m̂⁽ᵗ⁾, p⁽ᵗ⁻¹⁾, ξ⁽ᵗ⁻¹⁾) for the running episodes; call after :meth:`transmit`."""
         if self._turn != 1:
             raise RuntimeError("scout_observation() needs transmit() first")
-        return ScoutObservation(self.mhat, self.px, self.py, self.xi)
+        return ScoutObservation(self.mhat, self.px, self.py, self.xi, self._observed_snr())
 
     def move(self, a: np.ndarray | tuple[np.ndarray, np.ndarray]) -> StepResult:
         """Apply the scout's actions, clipped to ``[-k, k]²``; the position is clipped to the world.
@@ -297,7 +366,7 @@ class GuideScoutGame:
         self.xi = self._context(dist_inf)
         return StepResult(reward=reward, terminated=terminated, truncated=truncated)
 
-    def restart(self, rows: np.ndarray, g: np.ndarray) -> None:
+    def restart(self, rows: np.ndarray, g: np.ndarray, snr_db: np.ndarray | None = None) -> None:
         """Start new episodes in place in ``rows`` (the SB3 vector env's auto-reset): treasure ``g``, the
         scout back at the start, step count, power and ξ reset. Outcomes are not recorded for restarted
         rows (call :meth:`drop_finished` first if they are wanted); the noise source is the caller's to
@@ -306,10 +375,16 @@ class GuideScoutGame:
 
         :param rows: indices of the working rows to restart.
         :param g: their new integer treasures ``(len(rows), 2)``.
+        :param snr_db: their new episodes' SNRs ``(len(rows),)`` (with ``snr_db_range`` only).
         """
         if self._turn != 0:
             raise RuntimeError("restart() between transmit() and move()")
         g = np.asarray(g)
+        snr = self._check_snr(snr_db, g.shape[0])
+        if snr is not None:
+            assert self.snr_db is not None and isinstance(self.noise_std, np.ndarray)
+            self.snr_db[rows] = snr
+            self.noise_std[rows] = noise_std_per_axis(snr)
         self.gx[rows] = g[:, 0]
         self.gy[rows] = g[:, 1]
         self.px[rows] = self.config.start[0]
@@ -349,6 +424,10 @@ class GuideScoutGame:
         idx = np.flatnonzero(keep)
         for name in ("ids", "gx", "gy", "px", "py", "steps", "xi", "mhat", "_power_sum", "_power_max"):
             setattr(self, name, getattr(self, name).take(idx))
+        if self.snr_db is not None:
+            assert isinstance(self.noise_std, np.ndarray)
+            self.snr_db = self.snr_db.take(idx)
+            self.noise_std = self.noise_std.take(idx)
         self._finished = np.zeros(idx.shape[0], dtype=bool)
         self._n_finished = 0
         return keep

@@ -9,6 +9,9 @@ Observation (a ``Dict``; positions in world units):
   a policy's differentiable channel layer (:class:`effcomm.torch_channel.ChannelLayer`) computes
   m̂ = P(m) + z with exactly the noise the environment then applies, and it recomputes m̂ itself from
   the submitted message. A policy therefore holds no σ_z and is right at any SNR.
+* ``"snr_db"`` — only with ``observe_snr=True``: the episode's SNR in dB, ``(1,)`` in
+  ``[−60, 60]`` (the same bounds at every SNR, so one checkpoint's space fits every env); with
+  ``snr_db_range`` it is drawn per episode (:func:`effcomm.envs.streams.episode_snr_db`).
 
 Action: ``Box(-1, 1, (4,))`` = (Re m, Im m, a_x/k, a_y/k). Out-of-box actions are clipped (Gymnasium
 convention); the message is then projected onto the unit disk, so |m|² ≤ 1 always holds; the scout's
@@ -26,15 +29,47 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from effcomm.channel import SNR_DB_MAX, SNR_DB_MIN
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideScoutGame
-from effcomm.envs.streams import EpisodeNoise, episode_normals, episode_treasure
+from effcomm.envs.streams import EpisodeNoise, episode_normals, episode_snr_db, episode_treasure
+
+
+def observation_space(config: GuideScoutConfig) -> spaces.Dict:
+    """The joint-action faces' observation space (see the module docstring).
+
+    :param config: the game; ``observe_snr`` adds the ``"snr_db"`` entry.
+    """
+    h, w = float(config.height), float(config.width)
+    entries: dict[str, spaces.Space] = {
+        "guide": spaces.Box(
+            low=np.zeros(4, dtype=np.float32),
+            high=np.array([h, w, h, w], dtype=np.float32),
+            dtype=np.float32,
+        ),
+        "scout": spaces.Box(
+            low=np.zeros(3, dtype=np.float32),
+            high=np.array([h, w, 1.0], dtype=np.float32),
+            dtype=np.float32,
+        ),
+        "noise": spaces.Box(low=-np.inf, high=np.inf, shape=(2,), dtype=np.float32),
+    }
+    if config.observe_snr:
+        entries["snr_db"] = spaces.Box(low=SNR_DB_MIN, high=SNR_DB_MAX, shape=(1,), dtype=np.float32)
+    return spaces.Dict(entries)
+
+
+def row_snr_db(game: GuideScoutGame) -> np.ndarray:
+    """Every row's SNR in dB ``(n,)`` (the config's for a fixed SNR). :param game: the game."""
+    if game.snr_db is not None:
+        return game.snr_db
+    return np.full(game.n_running, game.config.snr_db)
 
 
 class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     """Joint-action guide–scout environment (paper Sec. III). Keyword arguments are those of
     :class:`~effcomm.envs.config.GuideScoutConfig` (``height``, ``width``, ``k``, ``steps_max``,
-    ``snr_db``, ``reward_distance``, ``context``)."""
+    ``snr_db``, ``reward_distance``, ``context``, ``snr_db_range``, ``observe_snr``)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
@@ -51,22 +86,7 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         elif kwargs:
             config = config.replace(**kwargs)
         self.config = config
-        h, w = float(config.height), float(config.width)
-        self.observation_space = spaces.Dict(  # type: ignore[assignment]
-            {
-                "guide": spaces.Box(
-                    low=np.zeros(4, dtype=np.float32),
-                    high=np.array([h, w, h, w], dtype=np.float32),
-                    dtype=np.float32,
-                ),
-                "scout": spaces.Box(
-                    low=np.zeros(3, dtype=np.float32),
-                    high=np.array([h, w, 1.0], dtype=np.float32),
-                    dtype=np.float32,
-                ),
-                "noise": spaces.Box(low=-np.inf, high=np.inf, shape=(2,), dtype=np.float32),
-            }
-        )
+        self.observation_space = observation_space(config)  # type: ignore[assignment]
         self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(4,), dtype=np.float32)
         self._game: GuideScoutGame | None = None
         self._stream_seed = 0
@@ -88,19 +108,26 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         g = episode_treasure(self._stream_seed, self._episode, c.height, c.width)
         self._noise = EpisodeNoise(1, c.steps_max)
         self._noise.load(np.array([0]), episode_normals(self._stream_seed, self._episode, c.steps_max)[None])
+        snr = None
+        if c.snr_db_range is not None:
+            snr = np.array([episode_snr_db(self._stream_seed, self._episode, c.snr_db_range)])
         self._episode += 1
-        self._game = GuideScoutGame(c, g[None, :], self._noise)
+        self._game = GuideScoutGame(c, g[None, :], self._noise, snr_db=snr)
         return self._observation(), {"episode": self._episode - 1}
 
     def _observation(self) -> dict[str, np.ndarray]:
         game, noise = self._game, self._noise
         assert game is not None and noise is not None
         px, py, gx, gy = game.px[0], game.py[0], game.gx[0], game.gy[0]
-        return {
+        sd = game.noise_std if game.snr_db is None else game.noise_std[0]  # type: ignore[index]
+        obs = {
             "guide": np.array([px, py, gx, gy], dtype=np.float32),
             "scout": np.array([px, py, float(game.xi[0])], dtype=np.float32),
-            "noise": (game.channel.noise_std_per_axis * noise.peek()[0]).astype(np.float32),
+            "noise": (sd * noise.peek()[0]).astype(np.float32),
         }
+        if self.config.observe_snr:
+            obs["snr_db"] = row_snr_db(game)[0:1].astype(np.float32)
+        return obs
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         """Apply the joint action (Re m, Im m, a_x/k, a_y/k); see the module docstring."""

@@ -14,6 +14,11 @@ made of whole blocks for that reason.
 
 The single-episode Gymnasium face (:class:`~effcomm.envs.GuideScoutEnv`) uses the block's treasure and
 a per-episode noise generator (``spawn_key=(b, 1 + j)``): the same treasure, statistically the same noise.
+
+With a per-episode SNR (``GuideScoutConfig.snr_db_range``), block ``b`` has a third, separate generator
+(``spawn_key=(b, 0)``, :func:`snr_generator`) that draws the SNRs of all ``BLOCK`` episodes at once, so
+episode ``i``'s SNR is the same in every face, scheme and chunking, and the treasure and noise streams
+above are not touched (a fixed-SNR run draws exactly what it drew before).
 """
 
 from __future__ import annotations
@@ -40,6 +45,48 @@ def episode_generator(seed: int, episode: int) -> np.random.Generator:
     """
     block, j = divmod(int(episode), BLOCK)
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(block, 1 + j))))
+
+
+def snr_generator(seed: int, block: int) -> np.random.Generator:
+    """The generator of the per-episode SNRs of episode block ``block`` (its own stream, ``spawn_key=(b, 0)``;
+    the episodes' noise generators use ``(b, 1 + j)``).
+
+    :param seed: run seed.
+    :param block: block index.
+    """
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(int(block), 0))))
+
+
+def draw_snr_db(rng: np.random.Generator, snr_db_range: tuple[float, float]) -> np.ndarray:
+    """The ``(BLOCK,)`` SNRs (dB) of a block's episodes, uniform on ``[lo, hi)``.
+
+    :param rng: the block's fresh SNR generator (:func:`snr_generator`).
+    :param snr_db_range: ``(lo, hi)`` in dB.
+    """
+    lo, hi = snr_db_range
+    return lo + (hi - lo) * rng.random(BLOCK)
+
+
+def chunk_snr_db(seed: int, start: int, stop: int, snr_db_range: tuple[float, float]) -> np.ndarray:
+    """The ``(stop - start,)`` SNRs of episodes ``start … stop-1`` (any range; blocks are drawn whole).
+
+    :param seed: run seed. :param start: first episode index. :param stop: one past the last.
+    :param snr_db_range: ``(lo, hi)`` in dB.
+    """
+    if not 0 <= start <= stop:
+        raise ValueError(f"episode range [{start}, {stop}) must be non-negative and ordered")
+    first, last = start // BLOCK, max(stop - 1, start) // BLOCK
+    blocks = [draw_snr_db(snr_generator(seed, b), snr_db_range) for b in range(first, last + 1)]
+    return np.concatenate(blocks)[start - first * BLOCK : stop - first * BLOCK]
+
+
+def episode_snr_db(seed: int, episode: int, snr_db_range: tuple[float, float]) -> float:
+    """Episode ``episode``'s SNR in dB (the same as in the evaluator).
+
+    :param seed: run seed. :param episode: episode index. :param snr_db_range: ``(lo, hi)`` in dB.
+    """
+    block, j = divmod(int(episode), BLOCK)
+    return float(draw_snr_db(snr_generator(seed, block), snr_db_range)[j])
 
 
 def draw_treasures(rng: np.random.Generator, height: int, width: int) -> np.ndarray:

@@ -17,7 +17,9 @@ Episodes come from :mod:`effcomm.envs.streams`: the vector env plays episodes ``
 ``seed + stream_offset``, handing the next episode index to whichever sub-env resets next (in sub-env
 order), so a run is reproducible from its seed; :meth:`GuideScoutVecEnv.start_at` continues a stream
 (a resumed training run). With ``n_envs=1`` and ``stream_offset=0`` it plays the same episodes, step for
-step, as ``GuideScoutEnv`` after ``reset(seed=seed)``.
+step, as ``GuideScoutEnv`` after ``reset(seed=seed)``. With ``snr_db_range`` each episode's SNR is that
+episode's (:func:`~effcomm.envs.streams.draw_snr_db`, per block like the treasures), the same as in
+``GuideScoutEnv`` and the evaluator; ``observe_snr`` adds ``obs["snr_db"]``.
 """
 
 from __future__ import annotations
@@ -32,8 +34,16 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideScoutGame
-from effcomm.envs.guide_scout import GuideScoutEnv
-from effcomm.envs.streams import BLOCK, EpisodeNoise, block_generator, draw_treasures, episode_normals
+from effcomm.envs.guide_scout import GuideScoutEnv, row_snr_db
+from effcomm.envs.streams import (
+    BLOCK,
+    EpisodeNoise,
+    block_generator,
+    draw_snr_db,
+    draw_treasures,
+    episode_normals,
+    snr_generator,
+)
 
 
 def config_for_env_id(env_id: str, **overrides: Any) -> GuideScoutConfig:
@@ -76,12 +86,16 @@ class GuideScoutVecEnv(VecEnv):
         self.stream_offset = int(stream_offset)
         self._stream_seed = int(seed) + self.stream_offset
         self.noise = EpisodeNoise(n, c.steps_max)
-        self.game = GuideScoutGame(c, np.zeros((n, 2), dtype=np.int64), self.noise, compute_reward=True)
+        snr = None if c.snr_db_range is None else np.full(n, c.snr_db_range[0])  # replaced at reset
+        self.game = GuideScoutGame(
+            c, np.zeros((n, 2), dtype=np.int64), self.noise, compute_reward=True, snr_db=snr
+        )
         self.episode_index = np.zeros(n, dtype=np.int64)
         self.ep_return = np.zeros(n)
         self.ep_start = np.zeros(n)
         self.next_episode = 0
         self._block: tuple[int, np.ndarray] | None = None
+        self._snr_block: tuple[int, np.ndarray] | None = None
         self._actions: np.ndarray | None = None
         self._resume_at: int | None = None
 
@@ -97,6 +111,15 @@ class GuideScoutVecEnv(VecEnv):
             )
         return self._block[1][j]
 
+    def _snr_db(self, index: int) -> float:
+        """Episode ``index``'s SNR (dB) with ``snr_db_range`` (the evaluator's and GuideScoutEnv's)."""
+        rng = self.config.snr_db_range
+        assert rng is not None
+        block, j = divmod(index, BLOCK)
+        if self._snr_block is None or self._snr_block[0] != block:
+            self._snr_block = (block, draw_snr_db(snr_generator(self._stream_seed, block), rng))
+        return float(self._snr_block[1][j])
+
     def _reset_envs(self, idx: np.ndarray) -> None:
         c = self.config
         first = self.next_episode
@@ -107,7 +130,10 @@ class GuideScoutVecEnv(VecEnv):
         self.noise.load(
             idx, np.stack([episode_normals(self._stream_seed, int(e), c.steps_max) for e in episodes])
         )
-        self.game.restart(idx, g)
+        snr = None
+        if c.snr_db_range is not None:
+            snr = np.array([self._snr_db(int(e)) for e in episodes])
+        self.game.restart(idx, g, snr_db=snr)
         self.ep_return[idx] = 0.0
         self.ep_start[idx] = time.time()
 
@@ -122,8 +148,12 @@ class GuideScoutVecEnv(VecEnv):
         game = self.game
         guide = np.stack([game.px, game.py, game.gx, game.gy], axis=1).astype(np.float32)
         scout = np.stack([game.px, game.py, game.xi.astype(np.float64)], axis=1).astype(np.float32)
-        noise = (game.channel.noise_std_per_axis * self.noise.peek()).astype(np.float32)
-        return {"guide": guide, "scout": scout, "noise": noise}
+        sd = game.noise_std if game.snr_db is None else game.noise_std[:, None]  # type: ignore[index]
+        noise = (sd * self.noise.peek()).astype(np.float32)
+        obs = {"guide": guide, "scout": scout, "noise": noise}
+        if self.config.observe_snr:
+            obs["snr_db"] = row_snr_db(game).astype(np.float32)[:, None]
+        return obs
 
     # -- VecEnv API -----------------------------------------------------------------------------
     def reset(self) -> VecEnvObs:
@@ -133,6 +163,7 @@ class GuideScoutVecEnv(VecEnv):
             self._stream_seed = int(self._seeds[0]) + self.stream_offset
             self.next_episode = 0
             self._block = None
+            self._snr_block = None
         if self._resume_at is not None:
             self.next_episode = self._resume_at
             self._resume_at = None
