@@ -3,7 +3,11 @@
 :func:`load_batched_policy` turns an ``RMADDPG`` zip into a :class:`effcomm.policies.BatchedPolicy`: the
 trained guide π_θ1 and scout π_θ2 run as *separate* callables, each on its own observation (o₁ = (p, g),
 o₂ = (m̂, p, ξ)) and its own memory (b₁, b₂), batched in torch under ``no_grad``; the environment, not the
-policy, applies the channel and its noise. :func:`play_episodes` runs any batched policy over a fixed
+policy, applies the channel and its noise. An SNR-conditioned checkpoint (its observation space has
+``snr_db``) is fed the SNR of the run: the config's ``snr_db`` in every row for a fixed SNR (no option
+needed: every scheme knows the configured SNR), or each row's SNR from the observations when the config
+draws it per episode (which then needs ``observe_snr``; without it the evaluation is refused rather than
+played without the feature). :func:`play_episodes` runs any batched policy over a fixed
 set of episodes through the evaluator (:func:`effcomm.evaluation.failure_probability`, the same episode
 loop and P_fail aggregation) and adds the learning diagnostics used during training (median final
 distance, fraction of episodes that reach ξ = 1).
@@ -52,28 +56,49 @@ class RMADDPGBatchedPolicy:
         self._b1 = torch.zeros((0, policy.gru_size), device=self.device)
         self._b2 = torch.zeros((0, policy.gru_size), device=self.device)
         self._k = policy.k
+        self._snr_db: float | None = None  # the run's fixed SNR, fed to an SNR-conditioned policy
 
     def reset(self, n: int, config: GuideScoutConfig) -> None:
         """Zero memories for ``n`` episodes of ``config``, whose world (H, W, k, context) must be the one
         the networks were trained for (SNR and steps_max may differ: the game applies the channel).
 
         :param n: number of episodes. :param config: the game's parameters.
-        :raises ValueError: the checkpoint's world differs from the game's.
+        :raises ValueError: the checkpoint's world differs from the game's, or an SNR-conditioned
+            checkpoint would not see the per-episode SNR (``snr_db_range`` without ``observe_snr``).
         """
         from agents.rmaddpg.rmaddpg import check_world
 
         check_world(self.policy, config, f"checkpoint {self.name}")
+        if self.policy.observe_snr and config.snr_db_range is not None and not config.observe_snr:
+            raise ValueError(
+                f"checkpoint {self.name} is SNR-conditioned and the SNR is drawn per episode: "
+                "evaluate with --observe-snr (or at a fixed --snr-db)"
+            )
+        self._snr_db = None if config.snr_db_range is not None else float(config.snr_db)
         self._b1 = torch.zeros((n, self.policy.gru_size), device=self.device)
         self._b2 = torch.zeros((n, self.policy.gru_size), device=self.device)
         self._k = float(config.k)
+
+    def _snr(self, rows: np.ndarray | None, n: int) -> torch.Tensor | None:
+        """The SNR input ``(n, 1)`` of an SNR-conditioned policy (None for the others): the observation's
+        per-row SNRs, else the run's fixed SNR in every row."""
+        if not self.policy.observe_snr:
+            return None
+        if rows is not None:
+            return self._tensor([rows])
+        assert self._snr_db is not None, "reset() first"
+        return torch.full((n, 1), self._snr_db, dtype=torch.float32, device=self.device)
 
     def _tensor(self, columns: list[np.ndarray]) -> torch.Tensor:
         return torch.from_numpy(np.stack(columns, axis=1).astype(np.float32)).to(self.device)
 
     def guide(self, obs: GuideObservation) -> np.ndarray:
         """π_θ1: complex messages ``(n,)`` (|m| ≤ 1) from o₁ = (p, g) and the guide's memory b₁."""
+        snr = self._snr(obs.snr_db, obs.px.shape[0])
         with torch.inference_mode():
-            m, self._b1 = self.policy.guide(self._tensor([obs.px, obs.py, obs.gx, obs.gy]), self._b1)
+            m, self._b1 = self.policy.guide(
+                self._tensor([obs.px, obs.py, obs.gx, obs.gy]), self._b1, snr_db=snr
+            )
         m64 = m.cpu().numpy().astype(np.float64)
         return m64[:, 0] + 1j * m64[:, 1]
 
@@ -81,8 +106,9 @@ class RMADDPGBatchedPolicy:
         """π_θ2: steps ``(n, 2)`` in world units from o₂ = (m̂, p, ξ) and the scout's memory b₂ (never g)."""
         mhat = self._tensor([obs.mhat.real, obs.mhat.imag])
         scout_obs = self._tensor([obs.px, obs.py, np.asarray(obs.xi, dtype=np.float64)])
+        snr = self._snr(obs.snr_db, obs.px.shape[0])
         with torch.inference_mode():
-            a, self._b2 = self.policy.scout(mhat, scout_obs, self._b2)
+            a, self._b2 = self.policy.scout(mhat, scout_obs, self._b2, snr_db=snr)
         return self._k * a.cpu().numpy().astype(np.float64)
 
     def keep(self, mask: np.ndarray) -> None:

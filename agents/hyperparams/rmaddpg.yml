@@ -44,6 +44,10 @@ effcomm/GuideScout-v0: {}
 
 effcomm/GuideScoutNoContext-v0: {}
 
+# One SNR-conditioned agent for all of Fig. 1 (issue 10): each episode's SNR is uniform on [−10, 5) dB and both
+# agents observe it; the default recipe's warm start then draws the SNR per batch episode. No changes yet.
+effcomm/GuideScoutSNR-v0: {}
+
 effcomm/GuideScoutSmall-v0:
   n_timesteps: 60_000
   warm_start: {updates: 0}

@@ -6,6 +6,9 @@ and the joint action holds what the environment actually applied (the noisy, pro
 noisy, clipped step). The memories are those computed when the transition was collected (the stored,
 possibly stale, hidden states of R-MADDPG — no burn-in or back-propagation through time).
 
+An SNR-conditioned policy's observation space has ``snr_db`` too: the buffer then stores it (and the next
+step's) in two more columns; a space without it gives the same rows as before.
+
 All fields of a transition live in one row of a single float32 array, so sampling a mini-batch is one
 gather; the samples are returned as views (no copies) into the gathered block.
 """
@@ -35,13 +38,32 @@ class RecurrentReplaySamples(NamedTuple):
     next_noise: torch.Tensor
     hidden: torch.Tensor  # (B, 3, gru) = (b₁, b₂, h) at t
     next_hidden: torch.Tensor  # (B, 3, gru) at t+1
+    snr_db: torch.Tensor | None = None  # (B, 1) the episode's SNR (SNR-conditioned spaces only)
+    next_snr_db: torch.Tensor | None = None
+
+    @property
+    def obs(self) -> dict[str, torch.Tensor]:
+        """The observations at t as the policy reads them (``guide``, ``scout``, ``noise``[, ``snr_db``])."""
+        out = {"guide": self.guide_obs, "scout": self.scout_obs, "noise": self.noise}
+        if self.snr_db is not None:
+            out["snr_db"] = self.snr_db
+        return out
+
+    @property
+    def next_obs(self) -> dict[str, torch.Tensor]:
+        """The observations at t+1, like :attr:`obs`."""
+        out = {"guide": self.next_guide_obs, "scout": self.next_scout_obs, "noise": self.next_noise}
+        if self.next_snr_db is not None:
+            out["snr_db"] = self.next_snr_db
+        return out
 
 
 class RecurrentReplayBuffer(BaseBuffer):
     """Uniform replay over transitions with their stored memories.
 
     :param buffer_size: maximum number of transitions (over all envs).
-    :param observation_space: the env's Dict space (``guide``, ``scout``, ``noise``).
+    :param observation_space: the env's Dict space (``guide``, ``scout``, ``noise``, and ``snr_db`` when
+        the policy is SNR-conditioned).
     :param action_space: the joint action space ``Box(-1, 1, (4,))``.
     :param device: torch device of the samples.
     :param n_envs: number of parallel envs.
@@ -83,6 +105,10 @@ class RecurrentReplayBuffer(BaseBuffer):
             "hidden": 3 * hidden_size,
             "next_hidden": 3 * hidden_size,
         }
+        self.observe_snr = "snr_db" in observation_space.spaces
+        if self.observe_snr:
+            snr_dim = int(observation_space["snr_db"].shape[0])  # type: ignore[index]
+            self.dims.update(snr_db=snr_dim, next_snr_db=snr_dim)
         self.slices: dict[str, slice] = {}
         start = 0
         for name, dim in self.dims.items():
@@ -130,6 +156,9 @@ class RecurrentReplayBuffer(BaseBuffer):
         row[:, s["next_noise"]] = next_obs["noise"]
         row[:, s["hidden"]] = np.asarray(hidden).reshape(self.n_envs, -1)
         row[:, s["next_hidden"]] = np.asarray(next_hidden).reshape(self.n_envs, -1)
+        if self.observe_snr:
+            row[:, s["snr_db"]] = obs["snr_db"]
+            row[:, s["next_snr_db"]] = next_obs["snr_db"]
         self.pos += 1
         if self.pos == self.buffer_size:
             self.full = True

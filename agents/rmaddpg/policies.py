@@ -14,6 +14,10 @@ activations, followed by a linear head; the actors' heads end in ``tanh``.
   ``a ∈ [−k, k]²`` in units of k (the env's action convention).
 * Critic Q_φ(s, m, a, h) (Eq. 12): the full state (p, g, the same displacement features, ξ) and both
   agents' actions, with its own GRU memory h.
+* SNR-conditioned variant: when the observation space has ``"snr_db"`` (``GuideScoutConfig.observe_snr``),
+  the episode's SNR, divided by :data:`SNR_SCALE`, is one more input of the guide, the scout and the
+  critic (a system parameter both ends may know; the scout still never sees g or z). Checkpoints whose
+  space lacks it are built, and play, exactly as before.
 
 Hidden states are ``(n, gru_size)`` tensors; a GRU step returns the new state, which is also the input of
 the head (the GRU output *is* its state).
@@ -32,6 +36,9 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from effcomm.torch_channel import ChannelLayer, project_disk
+
+#: The SNR feature is ``snr_db / SNR_SCALE`` (about [−1, 0.5] over Fig. 1's −10 … 5 dB).
+SNR_SCALE = 10.0
 
 
 class RecurrentNet(nn.Module):
@@ -95,7 +102,8 @@ class Hidden(NamedTuple):
 class RMADDPGPolicy(BasePolicy):
     """Guide actor, scout actor and centralized critic, with target copies of all three.
 
-    :param observation_space: the env's Dict space (``guide``, ``scout``, ``noise``).
+    :param observation_space: the env's Dict space (``guide``, ``scout``, ``noise``, and ``snr_db`` for
+        an SNR-conditioned policy: the networks then take the SNR feature too).
     :param action_space: ``Box(-1, 1, (4,))`` = (Re m, Im m, a_x/k, a_y/k).
     :param lr_schedule: learning rate schedule (both optimizers).
     :param height: world size H (positions are divided by it); default: from the observation space.
@@ -166,6 +174,8 @@ class RMADDPGPolicy(BasePolicy):
         self.net_arch = tuple(int(w) for w in net_arch)
         self.gru_size = int(gru_size)
         self.negative_slope = float(negative_slope)
+        #: The networks take the episode's SNR (the observation space has ``snr_db``).
+        self.observe_snr = "snr_db" in observation_space.spaces
         self.register_buffer("world", torch.tensor([self.height, self.width], dtype=torch.float32))
 
         def net(in_dim: int, out_dim: int, squash: bool) -> RecurrentNet:
@@ -181,6 +191,9 @@ class RMADDPGPolicy(BasePolicy):
             self.scout_features(torch.zeros((1, mhat_dim)), torch.zeros((1, 2)), torch.zeros((1, 1))).shape[1]
         )
         critic_in = state_in + 1 + int(action_space.shape[0]) + (mhat_dim if self.critic_mhat else 0)
+        if self.observe_snr:
+            snr_in = int(self.snr_features(torch.zeros((1, 1))).shape[1])
+            guide_in, scout_in, critic_in = guide_in + snr_in, scout_in + snr_in, critic_in + snr_in
         assert scout_space.shape is not None and scout_space.shape[0] == 3, (
             "scout observation is (p_x, p_y, ξ)"
         )
@@ -252,26 +265,56 @@ class RMADDPGPolicy(BasePolicy):
             parts.append(xi)
         return torch.cat(parts, dim=1)
 
+    def snr_features(self, snr_db: torch.Tensor) -> torch.Tensor:
+        """The SNR input of an SNR-conditioned policy: ``snr_db / SNR_SCALE``, ``(n, 1)``.
+
+        :param snr_db: ``(n, 1)`` (or ``(n,)``) SNRs in dB.
+        """
+        return snr_db.reshape(-1, 1) / SNR_SCALE
+
+    def _with_snr(self, x: torch.Tensor, snr_db: torch.Tensor | None) -> torch.Tensor:
+        """``x`` with the SNR feature appended when the policy observes the SNR (else ``x``)."""
+        if not self.observe_snr:
+            return x
+        if snr_db is None:
+            raise ValueError(
+                "this policy is SNR-conditioned: it needs the episode's SNR (obs['snr_db'], an env with "
+                "observe_snr=True)"
+            )
+        return torch.cat((x, self.snr_features(snr_db.to(x.dtype))), dim=1)
+
     # -- agents ----------------------------------------------------------------------------------
     def guide(
-        self, guide_obs: torch.Tensor, b1: torch.Tensor, target: bool = False
+        self,
+        guide_obs: torch.Tensor,
+        b1: torch.Tensor,
+        target: bool = False,
+        snr_db: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """π_θ1(o₁, b₁): message ``m`` ``(n, 2)`` inside the unit disk, and the new memory b₁.
 
         :param guide_obs: ``(n, 4)`` = (p, g). :param b1: ``(n, gru)``. :param target: use θ1⁻.
+        :param snr_db: ``(n, 1)`` episode SNRs in dB (required by an SNR-conditioned policy, else unused).
         """
-        out, b1_new = (self.guide_target if target else self.guide_net)(self.state_features(guide_obs), b1)
+        x = self._with_snr(self.state_features(guide_obs), snr_db)
+        out, b1_new = (self.guide_target if target else self.guide_net)(x, b1)
         return square_to_disk(out), b1_new
 
     def scout(
-        self, mhat: torch.Tensor, scout_obs: torch.Tensor, b2: torch.Tensor, target: bool = False
+        self,
+        mhat: torch.Tensor,
+        scout_obs: torch.Tensor,
+        b2: torch.Tensor,
+        target: bool = False,
+        snr_db: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """π_θ2(o₂, b₂): step ``a/k`` ``(n, 2)`` in ``[−1, 1]²`` and the new memory b₂. Never sees g.
 
         :param mhat: ``(n, 2)`` received symbol. :param scout_obs: ``(n, 3)`` = (p, ξ) from the env.
         :param b2: ``(n, gru)``. :param target: use θ2⁻.
+        :param snr_db: ``(n, 1)`` episode SNRs in dB (required by an SNR-conditioned policy, else unused).
         """
-        x = self.scout_features(mhat, scout_obs[:, 0:2], scout_obs[:, 2:3])
+        x = self._with_snr(self.scout_features(mhat, scout_obs[:, 0:2], scout_obs[:, 2:3]), snr_db)
         return (self.scout_target if target else self.scout_net)(x, b2)
 
     def critic(
@@ -286,13 +329,15 @@ class RMADDPGPolicy(BasePolicy):
         The input is the full state (p, g and the displacement features, ξ), both agents' actions and,
         with ``critic_mhat``, the received symbol m̂ = P(m) + z that Eq. (12)'s o₂ contains.
 
-        :param obs: ``guide`` ``(n, 4)`` = (p, g), ``scout`` ``(n, 3)`` = (p, ξ), ``noise`` ``(n, 2)`` = z.
+        :param obs: ``guide`` ``(n, 4)`` = (p, g), ``scout`` ``(n, 3)`` = (p, ξ), ``noise`` ``(n, 2)`` = z
+            (and ``snr_db`` ``(n, 1)`` for an SNR-conditioned policy).
         :param action: ``(n, 4)`` = (m, a/k). :param h: ``(n, gru)``. :param target: use φ⁻.
         """
         parts = [self.state_features(obs["guide"]), obs["scout"][:, 2:3], action]
         if self.critic_mhat:
             parts.append(self.channel(action[:, 0:2], obs["noise"]))
-        q, h_new = (self.critic_target if target else self.critic_net)(torch.cat(parts, dim=1), h)
+        x = self._with_snr(torch.cat(parts, dim=1), obs.get("snr_db"))
+        q, h_new = (self.critic_target if target else self.critic_net)(x, h)
         return q.squeeze(1), h_new
 
     def joint_actor(
@@ -313,12 +358,14 @@ class RMADDPGPolicy(BasePolicy):
         noisy step is clipped to ``[−1, 1]``. ``smoothing = (std, clip)`` with ``std > 0`` adds TD3's
         target-policy smoothing noise ``clip(N(0, std²), ±clip)`` the same way (torch's generator).
 
-        :param obs: tensors ``guide`` ``(n, 4)``, ``scout`` ``(n, 3)``, ``noise`` ``(n, 2)``.
+        :param obs: tensors ``guide`` ``(n, 4)``, ``scout`` ``(n, 3)``, ``noise`` ``(n, 2)`` (and
+            ``snr_db`` ``(n, 1)`` for an SNR-conditioned policy).
         :param b1: guide memory. :param b2: scout memory. :param target: use the target actors.
         :param sigma: exploration noise standard deviation. :param generator: numpy RNG for the noise.
         :param smoothing: target-policy smoothing ``(std, clip)``.
         """
-        m, b1_new = self.guide(obs["guide"], b1, target)
+        snr_db = obs.get("snr_db")
+        m, b1_new = self.guide(obs["guide"], b1, target, snr_db=snr_db)
         w: torch.Tensor | None = None
         if sigma > 0.0:
             assert generator is not None, "exploration noise needs a generator"
@@ -332,7 +379,7 @@ class RMADDPGPolicy(BasePolicy):
         if w is not None:
             m = project_disk(torch.clamp(m + w[:, 0:2], -1.0, 1.0))
         mhat = self.channel(m, obs["noise"])
-        a, b2_new = self.scout(mhat, obs["scout"], b2, target)
+        a, b2_new = self.scout(mhat, obs["scout"], b2, target, snr_db=snr_db)
         if w is not None:
             a = torch.clamp(a + w[:, 2:4], -1.0, 1.0)
         return torch.cat((m, a), dim=1), b1_new, b2_new
@@ -343,9 +390,22 @@ class RMADDPGPolicy(BasePolicy):
         return Hidden(z, z.clone(), z.clone())
 
     # -- SB3 API ---------------------------------------------------------------------------------
+    def obs_keys(self) -> tuple[str, ...]:
+        """The observation entries the networks read (``snr_db`` too when SNR-conditioned)."""
+        return ("guide", "scout", "noise", "snr_db") if self.observe_snr else ("guide", "scout", "noise")
+
     def _obs_tensors(self, observation: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        """Batched float32 tensors of the entries of :meth:`obs_keys`.
+
+        :raises ValueError: an SNR-conditioned policy given an observation without ``snr_db``.
+        """
+        if self.observe_snr and "snr_db" not in observation:
+            raise ValueError(
+                "this policy is SNR-conditioned: the observation has no 'snr_db' (make the env with "
+                "observe_snr=True, e.g. GuideScoutConfig(snr_db=..., observe_snr=True))"
+            )
         out = {}
-        for key in ("guide", "scout", "noise"):
+        for key in self.obs_keys():
             value = np.asarray(observation[key], dtype=np.float32)
             space = self.observation_space[key]  # type: ignore[index]
             width = space.shape[0]

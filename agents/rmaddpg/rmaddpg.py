@@ -368,7 +368,7 @@ class RMADDPG(OffPolicyAlgorithm):
             q_values.append(q.detach().mean())
 
             if self._n_updates > self.actor_start and self._n_updates % self.policy_delay == 0:
-                obs = {"guide": d.guide_obs, "scout": d.scout_obs, "noise": d.noise}
+                obs = d.obs
                 actor_loss = self.actor_loss(obs, b1, b2, h)
                 self.actor_optimizer.zero_grad(set_to_none=True)
                 actor_loss.backward(inputs=self._actor_params)
@@ -393,7 +393,7 @@ class RMADDPG(OffPolicyAlgorithm):
         nb1, nb2, nh = d.next_hidden.unbind(1)
         policy = self.policy
         with torch.no_grad():
-            next_obs = {"guide": d.next_guide_obs, "scout": d.next_scout_obs, "noise": d.next_noise}
+            next_obs = d.next_obs
             next_action, _, _ = policy.joint_actor(
                 next_obs, nb1, nb2, target=True, smoothing=(self.target_policy_noise, self.target_noise_clip)
             )
@@ -406,7 +406,7 @@ class RMADDPG(OffPolicyAlgorithm):
         :param d: the mini-batch. :param h: the stored critic memories.
         """
         y = self.critic_target(d)
-        obs = {"guide": d.guide_obs, "scout": d.scout_obs, "noise": d.noise}
+        obs = d.obs
         q, _ = self.policy.critic(obs, d.actions, h)
         return q, F.mse_loss(q, y)
 

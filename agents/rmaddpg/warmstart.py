@@ -14,6 +14,10 @@ runs N such updates of the actors before R-MADDPG's own training begins (whose c
 the actors frozen for ``actor_start`` updates, see :class:`~agents.rmaddpg.RMADDPG`). Episodes are drawn
 from their own torch generator (seeded from the run seed), never from the evaluation streams.
 
+With ``GuideScoutConfig.snr_db_range`` each batch episode draws its own SNR uniformly from the range
+(:func:`sample_snr_db`, from the same generator, before the treasures) and its noise is scaled by it; an
+SNR-conditioned policy is fed that SNR. A fixed-SNR config draws exactly what it drew before.
+
 Shapes: ``B`` episodes, ``T = steps_max`` steps, memories ``(B, gru_size)``.
 """
 
@@ -108,15 +112,40 @@ class WarmStartOptions:
 STAGE_FIELDS = ("updates", "batch_size", "learning_rate", "final_learning_rate", "max_grad_norm")
 
 
-def sample_episodes(
+def sample_snr_db(
     config: GuideScoutConfig, n: int, generator: torch.Generator, device: torch.device
+) -> torch.Tensor | None:
+    """Per-episode SNRs ``(n, 1)`` in dB, uniform on ``snr_db_range``; None (drawing nothing) for a
+    fixed-SNR config.
+
+    :param config: the game. :param n: episodes. :param generator: torch generator (CPU).
+    :param device: where the tensor goes.
+    """
+    if config.snr_db_range is None:
+        return None
+    lo, hi = config.snr_db_range
+    u = torch.rand((n, 1), generator=generator, dtype=torch.float64)
+    return (lo + (hi - lo) * u).to(torch.float32).to(device)
+
+
+def sample_episodes(
+    config: GuideScoutConfig,
+    n: int,
+    generator: torch.Generator,
+    device: torch.device,
+    snr_db: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Treasures ``(n, 2)`` uniform on the integer grid and the channel's noise ``(T, n, 2)`` already scaled
-    by σ_z/√2.
+    by σ_z/√2 (per episode with ``snr_db``).
 
     :param config: the game. :param n: episodes. :param generator: torch generator (CPU).
     :param device: where the tensors go.
+    :param snr_db: the episodes' SNRs ``(n, 1)`` from :func:`sample_snr_db`; required (and only allowed)
+        when the config has ``snr_db_range``.
+    :raises ValueError: ``snr_db`` missing for a ranged config or given for a fixed one.
     """
+    if (snr_db is None) != (config.snr_db_range is None):
+        raise ValueError("snr_db is needed exactly when the config draws the SNR per episode (snr_db_range)")
     g = torch.stack(
         (
             torch.randint(0, config.height + 1, (n,), generator=generator),
@@ -124,13 +153,21 @@ def sample_episodes(
         ),
         dim=1,
     ).to(torch.float32)
-    sd = AWGNChannel(config.snr_db).noise_std_per_axis
-    z = sd * torch.randn((config.steps_max, n, 2), generator=generator)
+    eps = torch.randn((config.steps_max, n, 2), generator=generator)
+    if snr_db is None:
+        z = AWGNChannel(config.snr_db).noise_std_per_axis * eps
+    else:  # σ_z/√2 per episode, as the environment scales it (effcomm.envs.game.noise_std_per_axis)
+        sd = torch.sqrt(10.0 ** (-snr_db.detach().cpu().to(torch.float64) / 10.0) / 2.0)
+        z = (sd.reshape(1, n, 1) * eps).to(torch.float32)
     return g.to(device), z.to(device)
 
 
 def unrolled_return(
-    policy: RMADDPGPolicy, config: GuideScoutConfig, g: torch.Tensor, z: torch.Tensor
+    policy: RMADDPGPolicy,
+    config: GuideScoutConfig,
+    g: torch.Tensor,
+    z: torch.Tensor,
+    snr_db: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Play whole episodes of the game in torch and return each episode's return (Eqs. 9–11) and arrival.
 
@@ -143,7 +180,10 @@ def unrolled_return(
     :param config: the game.
     :param g: treasures ``(B, 2)``.
     :param z: scaled channel noise ``(T, B, 2)``.
+    :param snr_db: the episodes' SNRs ``(B, 1)`` (those that scaled ``z``); an SNR-conditioned policy
+        is fed them (default: the config's fixed ``snr_db`` in every row). Unused by other policies.
     :return: returns ``(B,)`` (differentiable) and arrival flags ``(B,)``.
+    :raises ValueError: an SNR-conditioned policy on a ranged config without ``snr_db``.
     """
     n, device = g.shape[0], g.device
     k = float(config.k)
@@ -155,11 +195,21 @@ def unrolled_return(
     total = torch.zeros(n, device=device)
     arrived_all = torch.zeros(n, dtype=torch.bool, device=device)
     xi = rules.context_bit(rules.linf(g[:, 0] - px, g[:, 1] - py, xp=torch), k, config.context)
+    snr: torch.Tensor | None = None
+    if policy.observe_snr:
+        if snr_db is None:
+            if config.snr_db_range is not None:
+                raise ValueError("an SNR-conditioned policy needs the episodes' snr_db (snr_db_range)")
+            snr_db = torch.full((n, 1), config.snr_db, device=device)
+        snr = snr_db.to(device=device, dtype=torch.float32).reshape(n, 1)
     for t in range(config.steps_max):
         p = torch.stack((px, py), dim=1)
-        m, b1 = policy.guide(torch.cat((p, g), dim=1), b1)
+        o1 = torch.cat((p, g), dim=1)
+        # (A policy without the SNR feature is called exactly as before the feature existed.)
+        m, b1 = policy.guide(o1, b1) if snr is None else policy.guide(o1, b1, snr_db=snr)
         mhat = policy.channel(m, z[t, rows])
-        a, b2 = policy.scout(mhat, torch.cat((p, xi.to(p.dtype).unsqueeze(1)), dim=1), b2)
+        o2 = torch.cat((p, xi.to(p.dtype).unsqueeze(1)), dim=1)
+        a, b2 = policy.scout(mhat, o2, b2) if snr is None else policy.scout(mhat, o2, b2, snr_db=snr)
         px_new = rules.move(px, k * a[:, 0], k, float(config.height), xp=torch)
         py_new = rules.move(py, k * a[:, 1], k, float(config.width), xp=torch)
         if config.reward_distance == "after":
@@ -177,6 +227,8 @@ def unrolled_return(
             if keep.numel() == 0:
                 break
             rows, px, py, g, xi, b1, b2 = (x.index_select(0, keep) for x in (rows, px, py, g, xi, b1, b2))
+            if snr is not None:
+                snr = snr.index_select(0, keep)
     return total, arrived_all
 
 
@@ -198,7 +250,7 @@ def warm_start(
     updates as an uninterrupted run); it is removed when the warm start is complete.
 
     :param policy: the R-MADDPG policy (modified in place).
-    :param config: the game (its SNR sets the emulated channel's noise).
+    :param config: the game (its SNR, or its per-episode range, sets the emulated channel's noise).
     :param options: see :class:`WarmStartOptions`.
     :param seed: seed of the warm start's own episode generator.
     :param log: called as ``log(update, {"return": …, "p_fail_batch": …})`` every ``log_every`` updates.
@@ -225,8 +277,9 @@ def warm_start(
         stage, lr = options.at(update)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        g, z = sample_episodes(config, stage.batch_size, generator, policy.device)
-        returns, arrived = unrolled_return(policy, config, g, z)
+        snr_db = sample_snr_db(config, stage.batch_size, generator, policy.device)
+        g, z = sample_episodes(config, stage.batch_size, generator, policy.device, snr_db=snr_db)
+        returns, arrived = unrolled_return(policy, config, g, z, snr_db=snr_db)
         loss = -returns.mean()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
