@@ -80,7 +80,8 @@ class RecurrentPPOBatchedPolicy:
         obs = torch.from_numpy(rows).to(self.device)
         starts = torch.zeros(rows.shape[0], device=self.device)
         with torch.inference_mode():
-            distribution, self._state = self.policy.get_distribution(obs, self._state, starts)
+            distribution, (h, c) = self.policy.get_distribution(obs, self._state, starts)
+            self._state = (h, c)
             actions = distribution.get_actions(deterministic=True)
         return np.clip(actions.cpu().numpy().astype(np.float64), -1.0, 1.0)
 

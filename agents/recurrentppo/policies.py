@@ -25,7 +25,7 @@ guide, a function of o₁); for the scout, (Re m̂, Im m̂, p scaled to [−1, 1
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import torch
 from gymnasium import spaces
@@ -58,6 +58,8 @@ class TurnFeatures(BaseFeaturesExtractor):
     :param observation_space: the face's ``Box`` (its bounds give the world size H, W).
     :param k: the scout's maximum step (for the guide's clipped displacement); default ``max(H, W)/16``.
     """
+
+    world: torch.Tensor  # (H, W), a buffer (moves with the module)
 
     def __init__(self, observation_space: spaces.Box, k: float | None = None) -> None:
         super().__init__(observation_space, FEATURES_DIM)
@@ -233,15 +235,17 @@ class TurnLstmPolicy(RecurrentActorCriticPolicy):
         )
         self.lstm_actor = RoleGatedLSTM(self.features_dim, role_lstm_size)  # type: ignore[assignment]
         self.lstm_actor.to(self.device)
-        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
+            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
 
     @staticmethod
     def _process_sequence(
         features: torch.Tensor,
         lstm_states: tuple[torch.Tensor, torch.Tensor],
         episode_starts: torch.Tensor,
-        lstm: nn.Module,
-    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        lstm: nn.LSTM,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """sb3-contrib's ``_process_sequence``, with sequences that start an episode only at their first
         step (sb3-contrib cuts its training sequences at episode starts) run in one call: zeroing the
         initial state is the reset. Other sequences take sb3-contrib's step by step loop.
@@ -255,7 +259,7 @@ class TurnLstmPolicy(RecurrentActorCriticPolicy):
             keep = (1.0 - starts[0]).view(1, n_seq, 1)
             lstm_states = (keep * lstm_states[0], keep * lstm_states[1])
             episode_starts = torch.zeros_like(episode_starts)
-        return RecurrentActorCriticPolicy._process_sequence(features, lstm_states, episode_starts, lstm)  # type: ignore[arg-type]
+        return RecurrentActorCriticPolicy._process_sequence(features, lstm_states, episode_starts, lstm)
 
     @property
     def world(self) -> tuple[float, float]:
@@ -266,4 +270,4 @@ class TurnLstmPolicy(RecurrentActorCriticPolicy):
     @property
     def k(self) -> float:
         """The scout's maximum step the features use."""
-        return float(self.features_extractor.k)  # type: ignore[union-attr]
+        return cast(TurnFeatures, self.features_extractor).k

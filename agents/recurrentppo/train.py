@@ -258,7 +258,7 @@ def run(args: argparse.Namespace) -> int:
             )
         )
     status = 0
-    start = time.time()
+    start, cpu_start = time.time(), time.process_time()
     try:
         if args.progress:  # SB3's bar is tqdm.rich, which warns "rich is experimental/alpha" each run
             import warnings
@@ -275,11 +275,14 @@ def run(args: argparse.Namespace) -> int:
         final = save_atomic(model, run_dir / "interrupted_model.zip")
         print(f"interrupted: saved {final}", file=sys.stderr)
         status = 130
-    elapsed = time.time() - start
+    elapsed, cpu = time.time() - start, time.process_time() - cpu_start
     record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     record["wall_seconds"] = round(elapsed, 1)
     record["timesteps_done"] = int(model.num_timesteps)
     record["timesteps_per_second"] = round(model.num_timesteps / max(elapsed, 1e-9), 1)
+    # CPU time of this process (training and in-training evaluations): the rate one free core would give
+    record["cpu_seconds"] = round(cpu, 1)
+    record["timesteps_per_cpu_second"] = round(model.num_timesteps / max(cpu, 1e-9), 1)
     record["updates_done"] = int(model._n_updates)
     record["episodes_started"] = int(env.next_episode)
     record["best"] = eval_cb.best[0] if eval_cb.best else None
@@ -317,4 +320,4 @@ def final_evaluation(model: Any, config: Any, episodes: int, seed: int, run_dir:
     policy = RecurrentPPOBatchedPolicy(model.policy, name="recurrentppo:final_model.zip")
     out = failure_probability(policy, config, episodes, seed + HELDOUT_STREAM_OFFSET).to_dict()
     atomic_write_text(run_dir / "final_eval.json", json.dumps(out, indent=2) + "\n")
-    return {key: out[key] for key in ("episodes", "failures", "p_fail", "ci95")}
+    return {key: out[key] for key in ("episodes", "failures", "p_fail", "ci95", "seconds")}
