@@ -153,8 +153,8 @@ def test_each_episode_noise_is_scaled_by_its_own_snr() -> None:
     obs, _ = env.reset(seed=2, options={"episode": 9})
     expect = noise_std_per_axis(np.array([episode_snr_db(2, 9, (-10.0, 5.0))])) * episode_normals(2, 9, 5)[0]
     np.testing.assert_allclose(obs["noise"], expect.astype(np.float32))
-    with pytest.raises(ValueError, match="its own SNR"):
-        _ = game.channel  # no single channel: each row has its own SNR
+    with pytest.raises(ValueError, match="their own SNRs"):
+        _ = game.channel  # no single channel: the rows have their own SNRs
     with pytest.raises(ValueError, match="snr_db"):
         GuideScoutGame(cfg, np.zeros((2, 2), dtype=int), noise)  # a ranged game needs the rows' SNRs
 
@@ -190,6 +190,15 @@ def test_snr_env_id_is_registered_and_passes_checkers() -> None:
     assert env.config.snr_db_range == (-10.0, 5.0) and "snr_db" in env.observation_space.spaces
     check_env(env, warn=False)
     gym_check_env(env, skip_render_check=True)
+    # Rendering draws each episode's own channel (its SNR), as it does at a fixed SNR.
+    shown = gym.make("effcomm/GuideScoutSNR-v0", render_mode="rgb_array").unwrapped
+    frames = []
+    for _ in range(2):
+        shown.reset()
+        shown.step(np.array([0.5, 0.5, 0.1, 0.1], dtype=np.float32))
+        frames.append(shown.render())
+        assert shown._renderer.recorder.config.snr_db == float(shown._game.snr_db[0])
+    assert frames[0].shape == (320, 640, 3) and not np.array_equal(frames[0], frames[1])
 
 
 # -- the networks ----------------------------------------------------------------------------------
@@ -397,3 +406,21 @@ def test_bad_cli_input_exits_2_with_one_line(args: list[str], capsys: pytest.Cap
         status = int(exc.code or 0)
     err = capsys.readouterr().err
     assert status == 2 and err.startswith("effcomm: error:") and err.count("\n") == 1, err
+
+
+def test_warm_start_benchmark_reports_both_settings(capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_warmstart_snr.py"
+    spec = importlib.util.spec_from_file_location("bench_warmstart_snr", path)
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    tiny = ["--updates", "1", "--repeat", "1", "--batch-size", "8", "--steps-max", "3", "--height", "16"]
+    assert bench.main([*tiny, "--width", "16", "--k", "2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["cpu_ms_per_update"]) == {"fixed", "range"} and out["ratio_range_to_fixed_cpu"] > 0
+    assert out["snr_db_range"] == [-10.0, 5.0]
+    assert bench.main(["--updates", "0"]) == 2
+    assert bench.main(["--snr-db-range", "5", "-10"]) == 2
+    assert capsys.readouterr().err.count("\n") == 2

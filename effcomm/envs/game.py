@@ -204,13 +204,16 @@ class GuideScoutGame:
 
     @property
     def channel(self) -> AWGNChannel:
-        """The channel of a fixed-SNR game.
+        """The channel every row shares: the config's, or with ``snr_db_range`` the rows' common SNR (a
+        one-episode game, e.g. the Gymnasium face).
 
-        :raises ValueError: with ``snr_db_range`` each row has its own (see :attr:`noise_std`).
+        :raises ValueError: rows with different SNRs (use :attr:`snr_db` / :attr:`noise_std`).
         """
-        if self.snr_db is not None:
-            raise ValueError("each row has its own SNR (snr_db_range): use game.snr_db / game.noise_std")
-        return self._channel
+        if self.snr_db is None:
+            return self._channel
+        if self.snr_db.size and np.all(self.snr_db == self.snr_db[0]):
+            return AWGNChannel(float(self.snr_db[0]))
+        raise ValueError("the rows have their own SNRs (snr_db_range): use game.snr_db / game.noise_std")
 
     def _observed_snr(self) -> np.ndarray | None:
         return self.snr_db if self.config.observe_snr else None

@@ -160,8 +160,13 @@ class GuideScoutEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             return None
         if self._game is None:
             raise RuntimeError("call reset() before render()")
-        if self._renderer is None:
+        config = self.config
+        if self._game.snr_db is not None:  # drawn per episode: draw this episode's channel
+            config = config.replace(snr_db=float(self._game.snr_db[0]), snr_db_range=None)
+        if self._renderer is None or self._renderer.recorder.config != config:
             from effcomm.render import GameRenderer
 
-            self._renderer = GameRenderer(self.config)
+            if self._renderer is not None:
+                self._renderer.close()
+            self._renderer = GameRenderer(config)
         return self._renderer.render(self._game, int(self._game.t), title=f"episode {self._episode - 1}")
