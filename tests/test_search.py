@@ -2,6 +2,7 @@
 brute-force posterior; no cell is visited twice; power; the scout's memory is not written by the guide;
 and at −30 dB it still fails."""
 
+import hashlib
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 from effcomm.envs import GuideScoutConfig
 from effcomm.evaluation import EvalResult, failure_probability
 from effcomm.heuristics.search import HeuristicSearch, SearchOptions
+from effcomm.heuristics.search_phase1 import MOVE_BAND, decode_step, encode_step, outside_box_moments
 from effcomm.heuristics.search_store import StoreArrays
 from effcomm.policies import make_policy
 from effcomm.runner import run_episodes
@@ -59,8 +61,14 @@ def test_each_option_switches_and_power_is_bounded():
 @pytest.mark.parametrize("snr", [-5.0, -2.5, 0.0])
 @pytest.mark.parametrize(
     "options",
-    [{}, {"residual": False}, {"search": False}, {"xi_split": False}, {"residual": False, "search": False},
-     {"split_below": 0.6}],
+    [
+        {},
+        {"residual": False},
+        {"search": False},
+        {"xi_split": False},
+        {"residual": False, "search": False},
+        {"split_below": 0.6},
+    ],
 )
 def test_compiled_backend_plays_the_numpy_reference_exactly(snr, options):
     """The numba kernels are a faster implementation of the same scheme: episode for episode, the same
@@ -89,8 +97,13 @@ def test_workers_and_warm_up_change_no_result():
 
 
 def test_options_are_validated():
-    for spec in ["hc-search:search=maybe", "hc-search:split_below=2", "hc-search:residual=ternary",
-                 "hc-search:unknown=1", "hc-search:backend=cuda"]:
+    for spec in [
+        "hc-search:search=maybe",
+        "hc-search:split_below=2",
+        "hc-search:residual=ternary",
+        "hc-search:unknown=1",
+        "hc-search:backend=cuda",
+    ]:
         with pytest.raises(ValueError):
             make_policy(spec)
 
@@ -138,8 +151,9 @@ class _Recorder(HeuristicSearch):
         st = self.store.a
         if st.wrow.size:
             for q, r in enumerate(st.wrow):
-                pre[int(r)] = dict(cut=st.cut[q].copy(), c3=st.c3[q].copy(), sax=int(st.sax[q]),
-                                   amp=st.amp[q].copy())
+                pre[int(r)] = dict(
+                    cut=st.cut[q].copy(), c3=st.c3[q].copy(), sax=int(st.sax[q]), amp=st.amp[q].copy()
+                )
         d_used = self.d_used.copy()
         win_before = self.win.copy()
         out = super().scout(obs)
@@ -147,11 +161,19 @@ class _Recorder(HeuristicSearch):
             e = int(self.ids[r])
             if not win_before[r]:
                 lam = self.lam[r]
-                self.log[e] = dict(mu=(self.wx[r] / lam, self.wy[r] / lam), lam=lam, steps=[],
-                                   p_entry=(obs.px[r], obs.py[r]))
+                self.log[e] = dict(
+                    mu=(self.wx[r] / lam, self.wy[r] / lam), lam=lam, steps=[], p_entry=(obs.px[r], obs.py[r])
+                )
                 continue
-            self.log[e]["steps"].append(dict(mhat=complex(obs.mhat[r]), p=(obs.px[r], obs.py[r]),
-                                             xi=bool(obs.xi[r]), d=float(d_used[r]), **pre[r]))
+            self.log[e]["steps"].append(
+                dict(
+                    mhat=complex(obs.mhat[r]),
+                    p=(obs.px[r], obs.py[r]),
+                    xi=bool(obs.xi[r]),
+                    d=float(d_used[r]),
+                    **pre[r],
+                )
+            )
         return out
 
 
@@ -184,7 +206,7 @@ def _brute_force(rec, cfg, positions, residual, search):
             s = st["amp"][0] * sx + 1j * st["amp"][1] * sy
         else:
             s = st["d"] * ((X - px) + 1j * (Y - py))
-        logp += -np.abs(st["mhat"] - s) ** 2 / cfg.noise_var
+        logp += -(np.abs(st["mhat"] - s) ** 2) / cfg.noise_var
     if search:
         for px, py in positions:
             sel = (X == np.rint(px)) & (Y == np.rint(py))
@@ -218,8 +240,9 @@ def test_grid_posterior_matches_brute_force(spec):
             for st in rec["steps"]:
                 st["ox"], st["oy"] = origin[e]
             got, x0, y0 = policy.posterior(np.array([r]))
-            want, xs, ys = _brute_force(rec, cfg, positions[e], policy.options.residual,
-                                      policy.options.search)
+            want, xs, ys = _brute_force(
+                rec, cfg, positions[e], policy.options.residual, policy.options.search
+            )
             full = np.zeros((xs.size, ys.size))
             S = got.shape[1]
             for i in range(S):
@@ -260,8 +283,30 @@ def test_guide_does_not_write_the_scouts_memory():
     g-dependent input of the scout is the channel output."""
     cfg = GuideScoutConfig(snr_db=-2.5)
     pol = HeuristicSearch()
-    scout_memory = ("b2x", "b2y", "b1x", "b1y", "lam", "wx", "wy", "scout_phase2", "win", "wrow", "Px", "Py",
-                    "ox", "oy", "sup", "vi", "vj", "vn", "cut", "c3", "sax", "amp")
+    scout_memory = (
+        "b2x",
+        "b2y",
+        "b1x",
+        "b1y",
+        "lam",
+        "wx",
+        "wy",
+        "scout_phase2",
+        "win",
+        "wrow",
+        "Px",
+        "Py",
+        "ox",
+        "oy",
+        "sup",
+        "vi",
+        "vj",
+        "vn",
+        "cut",
+        "c3",
+        "sax",
+        "amp",
+    )
     seen = [0]
     orig = pol.guide
 
@@ -325,3 +370,168 @@ def test_search_options_are_a_validated_dataclass():
     for bad in ({"two_phase": False}, {"gain": "median"}, {"xi_split": "yes"}, {"split_below": "x"}):
         with pytest.raises(ValueError):
             SearchOptions(**bad)
+
+
+# -- the phase-1 options (issue 13) -------------------------------------------------------------------
+
+#: The phase-1 options all off (whatever the defaults): today's HC (Search).
+P1_OFF = "reference=false,xi_phase1=false,gain_scale=1"
+P1_ONLY = {
+    "reference": "reference=true,xi_phase1=false,gain_scale=1",
+    "xi_phase1": "reference=false,xi_phase1=true,gain_scale=1",
+    "gain_scale": "reference=false,xi_phase1=false,gain_scale=2",
+}
+
+
+def _digest(out):
+    """SHA-256 (first 16 hex digits) of an EpisodeOutcomes' steps, arrivals and powers."""
+    h = hashlib.sha256()
+    for f in (out.steps.astype(np.int64), out.arrived.astype(np.uint8), out.power_sum, out.power_max):
+        h.update(np.ascontiguousarray(f).tobytes())
+    return h.hexdigest()[:16]
+
+
+#: Digests of 4096 episodes of seed 13 (45 steps) played by HC (Search) as committed before the phase-1
+#: options existed (commit 1cc36c1), for three option sets at three SNRs.
+TODAYS_DIGESTS = {
+    ("", -5.0): "a26cdce985e8376a",
+    ("", -2.5): "465fd874971756da",
+    ("", 0.0): "316811d68178dc1a",
+    ("residual=false", -5.0): "f2735c1799fe0f1c",
+    ("residual=false", -2.5): "e78339ef03ca4fa9",
+    ("residual=false", 0.0): "f5c9aa93f019294b",
+    ("search=false,xi_split=false", -5.0): "464f44feab44b902",
+    ("search=false,xi_split=false", -2.5): "2272cc93ec94f73b",
+    ("search=false,xi_split=false", 0.0): "35b33296736ba98f",
+}
+
+
+@pytest.mark.parametrize(("options", "snr"), sorted(TODAYS_DIGESTS))
+def test_phase1_options_off_reproduce_todays_hc_search(options, snr):
+    spec = "hc-search:" + ",".join(filter(None, [options, P1_OFF]))
+    _, out = _outcomes(spec, GuideScoutConfig(snr_db=snr), 4096, 13)
+    assert _digest(out) == TODAYS_DIGESTS[(options, snr)]
+
+
+def test_each_phase1_option_switches():
+    """Each phase-1 option alone changes the episodes; max |m|² ≤ 1 with each."""
+    cfg = GuideScoutConfig(snr_db=-2.5)
+    _, off = _outcomes("hc-search:" + P1_OFF, cfg, 4096, 12)
+    for name, opts in P1_ONLY.items():
+        r, out = _outcomes("hc-search:" + opts, cfg, 4096, 12)
+        assert not np.array_equal(out.steps, off.steps), name
+        assert r.max_power <= 1.0, name
+
+
+def test_move_encodes_the_estimate():
+    """The scout's phase-1 step is its estimate's offset when within reach, else shorter than k and
+    monotone in it; the offset is recovered from the two positions (as the game computes them)."""
+    k = 32.0
+    e = np.concatenate([np.linspace(-600.0, 600.0, 24001), [k - MOVE_BAND, -(k - MOVE_BAND), 0.0]])
+    a = encode_step(e, k)
+    assert (np.abs(a) < k).all()
+    assert (np.diff(a[:24001]) > 0).all()
+    near = np.abs(e) <= k - MOVE_BAND
+    np.testing.assert_array_equal(a[near], e[near])
+    for p0 in (0.0, 100.3, 256.0, 511.7):
+        p = np.full(e.shape, p0)
+        np.testing.assert_allclose(decode_step((p + a) - p, k), e, rtol=0, atol=1e-8)
+
+
+def test_outside_box_moments_match_numerical_integration():
+    """The ξ = 0 update: mean and (mean per-axis) variance of N(μ, 1/Λ)·1{outside the box, world edges
+    extended} against a midpoint rule on a 2-D grid of quarter cells."""
+    cases = [  # (Λ, μx, μy, px, py): belief inside the box, off-centre, at an edge, far from the box
+        (1 / 25.0, 100.0, 200.0, 102.0, 197.0),
+        (1 / 100.0, 300.0, 50.0, 290.0, 60.0),
+        (1 / 16.0, 5.0, 400.0, 3.0, 401.5),
+        (1 / 400.0, 250.0, 250.0, 330.0, 250.0),
+    ]
+    h, size = 16.0, 512.0
+    for lam, mux, muy, px, py in cases:
+        got = outside_box_moments(
+            *(np.array([v]) for v in (lam, lam * mux, lam * muy, px, py)), h, size, size
+        )
+        s = 1.0 / np.sqrt(lam)
+        # midpoint rule on quarter cells whose edges include the box's (half-integers)
+        x = np.arange(math.floor(mux - 9 * s) + 0.5, mux + 9 * s, 0.25) + 0.125
+        y = np.arange(math.floor(muy - 9 * s) + 0.5, muy + 9 * s, 0.25) + 0.125
+        X, Y = np.meshgrid(x, y, indexing="ij")
+        w = np.exp(-0.5 * lam * ((X - mux) ** 2 + (Y - muy) ** 2))
+
+        def inside(z, p):
+            lo, hi = np.ceil(p - h), np.floor(p + h)
+            return ((z >= lo - 0.5) | (lo <= 0)) & ((z <= hi + 0.5) | (hi >= size))
+
+        w = w * ~(inside(X, px) & inside(Y, py))
+        w /= w.sum()
+        mx, my = (w * X).sum(), (w * Y).sum()
+        var = 0.5 * ((w * (X - mx) ** 2).sum() + (w * (Y - my) ** 2).sum())
+        var = max(var, 1.0 / lam)
+        lam_new = got[0][0]
+        np.testing.assert_allclose(1.0 / lam_new, var, rtol=1e-3)
+        np.testing.assert_allclose(
+            [got[1][0] / lam_new, got[2][0] / lam_new], [mx, my], rtol=0, atol=1e-3 * s
+        )
+
+
+@pytest.mark.parametrize("spec", ["hc-search:reference=true,residual=false", "hc-search:reference=true"])
+def test_reference_guide_runs_on_its_own_observations(spec):
+    """A second guide fed only the guide's observations o₁ = (p, g) (and the step count) sends the same
+    phase-1 messages bit for bit: what it uses (the scout's estimate decoded from its moves, the
+    precision of its own messages) is computable from what it observes. With ``residual=false`` every
+    message of the episode is reproduced (phase 2 is HC's message: the gain recursion and g − p)."""
+    from effcomm.envs import GuideScoutGame
+
+    cfg = GuideScoutConfig(snr_db=-2.5)
+    n = 2048
+    full, alone = make_policy(spec), make_policy(spec)
+    game = GuideScoutGame.from_seed(cfg, 3, 0, n, compute_reward=False)
+    full.reset(n, cfg)
+    alone.reset(n, cfg)
+    checked = [0, 0]
+    for _ in range(cfg.steps_max):
+        obs = game.guide_observation()
+        own = type(obs)(obs.px.copy(), obs.py.copy(), obs.gx.copy(), obs.gy.copy())
+        m = full.guide(obs)
+        m_alone = alone.guide(own)
+        rows = np.flatnonzero(~full.guide_phase2 | (not full.options.residual))
+        np.testing.assert_array_equal(m_alone[rows], m[rows])
+        checked[0] += int((~full.guide_phase2).sum())
+        checked[1] += int(full.guide_phase2.sum()) if not full.options.residual else 0
+        game.transmit(m)
+        game.move(full.scout(game.scout_observation()))
+        alone.t += 1  # the step count is common knowledge
+        keep = game.drop_finished()
+        if keep is not None:
+            if game.n_running == 0:
+                break
+            full.keep(keep)
+            alone.keep(keep)
+    assert checked[0] > 5 * n
+    assert checked[1] > 0 or full.options.residual
+
+
+@pytest.mark.parametrize("spec", ["hc-search", "hc-search:reference=true,xi_phase1=true,gain_scale=2"])
+def test_scout_reads_none_of_the_guides_memory(spec):
+    """The guide's own memory (the position it saw last, the precision it sent, its nominal gains and
+    phase) is hidden from the scout (set to NaN while the scout acts): the episodes do not change."""
+    cfg = GuideScoutConfig(snr_db=-2.5)
+    guide_memory = ("g_prev_x", "g_prev_y", "g_lam", "d_nominal")
+    pol = make_policy(spec)
+    orig_scout = pol.scout
+
+    def scout(obs):
+        saved = {k: getattr(pol, k).copy() for k in guide_memory}
+        for k in guide_memory:
+            getattr(pol, k)[...] = np.nan
+        try:
+            return orig_scout(obs)
+        finally:
+            for k, v in saved.items():
+                setattr(pol, k, v)
+
+    pol.scout = scout
+    a = run_episodes(pol, cfg, 8, 0, 2048)
+    b = run_episodes(make_policy(spec), cfg, 8, 0, 2048)
+    _assert_same_episodes(a, b)

@@ -1,12 +1,27 @@
-"""HC (Search): HC (2 Phase) with a termination-aware, exactly decoded phase 2 and ξ splits.
+"""HC (Search): HC (2 Phase) with phase-1 options, a termination-aware, exactly decoded phase 2 and ξ splits.
 
-The scheme is HC (2 Phase) (:mod:`effcomm.heuristics.hc`, Algorithm 1) with three ideas, each behind its
-own option (all on by default; with all off it is HC (2 Phase) exactly, episode for episode). Phase 1 is
-HC's. When phase 2 starts (the step after ξ first becomes 1) the scout's belief becomes an explicit
+The scheme is HC (2 Phase) (:mod:`effcomm.heuristics.hc`, Algorithm 1) with six ideas, each behind its
+own option: three for phase 1 (issue 13; :mod:`effcomm.heuristics.search_phase1`) and three for phase 2
+(issue 4). With all off it is HC (2 Phase) exactly, episode for episode; with the phase-1 options off it
+is HC (Search) as it was before them.
+
+Phase 1 (HC's Gaussian belief ``N(μ, 1/Λ)`` per axis and moves towards its grid mean ``b₂``):
+
+* ``reference`` — the guide sends ``d·(g − q)``, the error of the scout's estimate ``q = b₂`` rather
+  than of its position; the scout's moves make ``q`` observable (it steps onto ``q`` when within reach,
+  otherwise a step a hair shorter than ``k`` whose length encodes how far ``q`` is), and the gain is
+  ``gain_scale/σ_q`` with ``σ_q`` from the precision of the messages the guide itself sent. The scout
+  forms ``ĝ = q + m̂/d`` (HC's genie power rule ``d ≤ 1/|g − q|``; the scout knows the ``d`` used).
+* ``xi_phase1`` — the scout folds every phase-1 ξ = 0 into its belief: the Gaussian times the indicator
+  of "outside the context box", moment-matched back to a Gaussian. A belief that is narrow but wrong
+  (the scout stands on its estimate and still ξ = 0) is widened, so that the next messages move it.
+* ``gain_scale`` — a factor on the phase-1 nominal gain (more of the per-use power ``|m|² ≤ 1``).
+
+Phase 2 starts on the step after ξ first becomes 1. Then the scout's belief becomes an explicit
 posterior on the grid cells of the context box ``‖g − p‖∞ ≤ k/2`` it has just learnt about: per-axis
 log-weights ``Lx``, ``Ly`` over the ``2R+1`` cells around ``rint(p)`` (``R = ⌈k/2⌉``), initialised with
-HC's Gaussian likelihood ``N(μ, 1/Λ)`` of everything received so far, restricted to the box, times the
-indicator of the cells not yet excluded (a short list of visited cells)::
+the phase-1 Gaussian ``N(μ, 1/Λ)``, restricted to the box, times the indicator of the cells not yet
+excluded (a short list of visited cells)::
 
     π(i, j) ∝ exp(Lx[i] + Ly[j]) · 1{(i, j) not visited}
 
@@ -38,15 +53,19 @@ stays an interval (the box is as wide as the support can be), kept as two indice
    one axis's marginal closest to one half, with the other axis wholly inside the box, and folds the
    observed ξ in exactly: up to one bit per step from the environment.
 
-Code: the options are :class:`SearchOptions`; the phase-2 store and the backends' interface are in
+Code: the options are :class:`SearchOptions`; the phase-1 functions are in
+:mod:`effcomm.heuristics.search_phase1`; the phase-2 store and the backends' interface in
 :mod:`effcomm.heuristics.search_store`; the numpy backend (the readable reference) in
 :mod:`effcomm.heuristics.search_numpy`; the compiled backend (numba, the default; the same episodes) in
 :mod:`effcomm.heuristics.search_kernels`. This module holds the policy, which sequences them.
 
-What each agent knows (docs/search.md): the guide reads o₁ = (p, g), the scout o₂ = (m̂, p, ξ). As in HC,
-the guide knows the scout's belief (HC's guide uses ``b₁``, ``b₂``; here also the per-axis cuts the scout
-computed) and, in phase 1 and with ``residual=false``, HC's gain ``d`` is shared. In phase 2 with
-``residual`` on, nothing that depends on ``g`` reaches the scout except through the channel.
+What each agent knows (docs/search.md): the guide reads o₁ = (p, g), the scout o₂ = (m̂, p, ξ). In
+phase 1 with ``reference`` the guide reads nothing of the scout's memory: the estimate it refers to is
+decoded from the positions it sees, the gain from its own past messages (its memory: the position it
+saw last, the precision it sent); without it, HC's guide reads the scout's ``b₁``, ``b₂``. In phase 2
+the guide knows the scout's belief (the per-axis cuts the scout computed). HC's genie gain ``d`` is
+shared in phase 1 and, with ``residual=false``, in phase 2; with ``residual`` on, nothing that depends on
+``g`` reaches the scout in phase 2 except through the channel.
 """
 
 from __future__ import annotations
@@ -59,7 +78,14 @@ import numpy as np
 
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideObservation, ScoutObservation
-from effcomm.heuristics.hc import HCOptions, HeuristicTwoPhase
+from effcomm.heuristics.hc import _UNIT, HCOptions, HeuristicTwoPhase
+from effcomm.heuristics.search_phase1 import (
+    decode_step,
+    encode_step,
+    outside_box_moments,
+    prior_variance,
+    reference_variance,
+)
 from effcomm.heuristics.search_store import (
     DECIDED,
     DIAG,
@@ -105,6 +131,14 @@ class SearchOptions(HCOptions):
     :param backend: ``"numba"`` (default): the phase-2 store is updated by the compiled per-episode
         kernels of :mod:`effcomm.heuristics.search_kernels`; ``"numpy"``: the whole-array reference
         :mod:`effcomm.heuristics.search_numpy`. Both give the same outcomes, episode for episode.
+    :param reference: phase-1 messages ``d·(g − q)`` referenced to the scout's estimate ``q``, which
+        its moves make observable, with the gain from the precision the guide has sent
+        (:mod:`effcomm.heuristics.search_phase1`).
+    :param gain_scale: factor on the phase-1 nominal gain (> 0; HC's with ``reference=false``).
+    :param xi_phase1: the phase-1 belief takes in every ξ = 0 (moment-matched Gaussian).
+
+    The three phase-1 options off (``reference=false, xi_phase1=false, gain_scale=1``) is phase 1 of
+    HC (2 Phase) exactly, and HC (Search) as it was before them.
     """
 
     search: bool = True
@@ -112,12 +146,15 @@ class SearchOptions(HCOptions):
     xi_split: bool = True
     split_below: float = 0.3
     backend: Backend = "numba"
+    reference: bool = False
+    gain_scale: float = 1.0
+    xi_phase1: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.two_phase is not True:
             raise ValueError(f"HC (Search) has two phases: two_phase must be true, got {self.two_phase!r}")
-        for name in ("search", "residual", "xi_split"):
+        for name in ("search", "residual", "xi_split", "reference", "xi_phase1"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         try:
@@ -127,8 +164,20 @@ class SearchOptions(HCOptions):
         if not 0.0 <= split_below <= 1.0:
             raise ValueError(f"split_below must be in [0, 1], got {self.split_below!r}")
         object.__setattr__(self, "split_below", split_below)
+        try:
+            gain_scale = float(self.gain_scale)
+        except (TypeError, ValueError):
+            raise ValueError(f"gain_scale must be a number, got {self.gain_scale!r}") from None
+        if not (gain_scale > 0.0 and np.isfinite(gain_scale)):
+            raise ValueError(f"gain_scale must be positive and finite, got {self.gain_scale!r}")
+        object.__setattr__(self, "gain_scale", gain_scale)
         if self.backend not in ("numba", "numpy"):
             raise ValueError(f"backend must be 'numba' or 'numpy', got {self.backend!r}")
+
+    @property
+    def phase1_active(self) -> bool:
+        """Whether a phase-1 option is on (all off: HC's phase 1 exactly)."""
+        return self.reference or self.xi_phase1
 
     @property
     def active(self) -> bool:
@@ -169,14 +218,30 @@ class HeuristicSearch(HeuristicTwoPhase):
         half_k = config.k / 2.0
         radius = int(np.ceil(half_k))  # the window rint(p) ± R holds every cell of the context box
         self.params = SearchParams(
-            context=bool(config.context), search=opts.search, residual=opts.residual,
-            split_below=opts.split_below, half_k=half_k, radius=float(radius), k=float(config.k),
-            height=float(config.height), width=float(config.width), noise_var=float(config.noise_var),
-            diag=DIAG, decided=DECIDED, floor=W_FLOOR,
+            context=bool(config.context),
+            search=opts.search,
+            residual=opts.residual,
+            split_below=opts.split_below,
+            half_k=half_k,
+            radius=float(radius),
+            k=float(config.k),
+            height=float(config.height),
+            width=float(config.width),
+            noise_var=float(config.noise_var),
+            diag=DIAG,
+            decided=DECIDED,
+            floor=W_FLOOR,
         )
         self.win = np.zeros(n, dtype=bool)  # the grid posterior is in use (phase 2, an idea on)
         self.splits = np.zeros(n, dtype=np.int64)  # ξ-split steps taken (diagnostics)
         self.vis_total = np.zeros(n, dtype=np.int64)  # cells excluded by termination (diagnostics)
+        # The estimate-referenced phase 1 (option reference): the guide's own memory (the position it
+        # saw last step, the precision of the messages it sent) and the scout's (its last position).
+        start_x, start_y = config.start
+        self.g_prev_x, self.g_prev_y = np.full(n, start_x), np.full(n, start_y)
+        self.g_lam = np.zeros(n)
+        self.s_prev_x, self.s_prev_y = np.full(n, start_x), np.full(n, start_y)
+        self._v0 = (prior_variance(float(config.height)), prior_variance(float(config.width)))
         try:
             self.store = SearchStore(n, 2 * radius + 1, self._backend.move_rows)
         except ValueError:
@@ -195,11 +260,15 @@ class HeuristicSearch(HeuristicTwoPhase):
         self.win = self.win[idx]
         self.splits = self.splits[idx]
         self.vis_total = self.vis_total[idx]
+        for name in ("g_prev_x", "g_prev_y", "g_lam", "s_prev_x", "s_prev_y"):
+            setattr(self, name, getattr(self, name)[idx])
         self.store.keep(mask)
 
     def guide(self, obs: GuideObservation) -> np.ndarray:
         """HC's message; with ``residual`` in phase 2, the symbol of ``g`` under the scout's symbol map."""
         m = super().guide(obs)
+        if self.options.reference:
+            self._guide_reference(obs, m)
         if self.options.residual and len(self.store):
             self._backend.guide(self.store, obs.gx, obs.gy, m)
         return m
@@ -210,13 +279,19 @@ class HeuristicSearch(HeuristicTwoPhase):
         The store rows already in phase 2 are updated with this step's observation and choose their
         move; then the episodes whose phase 2 starts now enter the store and choose theirs (rows are
         independent, so the order changes nothing)."""
-        if not self.options.active:
+        opts = self.options
+        if opts.phase1_active:
+            ax, ay = self._scout_phase1(obs)
+            if not opts.active:
+                return ax, ay
+        elif not opts.active:
             return super().scout(obs)
+        else:
+            # HC's sufficient statistics are not fed the residual symbols (they are not HC messages).
+            self.frozen = self.store.a.wrow if self.params.residual else None
+            ax, ay = super().scout(obs)
+            self.frozen = None
         store, prm = self.store, self.params
-        # HC's sufficient statistics are not fed the residual symbols (they are not HC messages).
-        self.frozen = store.a.wrow if prm.residual else None
-        ax, ay = super().scout(obs)
-        self.frozen = None
         skip = self._finished if self._finished is not None else np.zeros(obs.px.size, dtype=bool)
         step_obs = StepObs(obs.px, obs.py, obs.xi, obs.mhat, self.d_used, skip)
         out = StepOut(ax, ay, self.splits, self.vis_total)
@@ -233,6 +308,81 @@ class HeuristicSearch(HeuristicTwoPhase):
             self._backend.enter(store, new, Entry(obs.px, obs.py, self.lam, self.wx, self.wy), prm)
             self._backend.step(store, n_old, len(store), False, want_split, step_obs, prm, out)
         return ax, ay
+
+    # -- the estimate-referenced phase 1 (option reference) -----------------------------------------
+    def _reference(
+        self, prev_x: np.ndarray, prev_y: np.ndarray, px: np.ndarray, py: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The scout's estimate after the last step, from its last two positions (both agents see them)."""
+        k = self.config.k
+        return prev_x + decode_step(px - prev_x, k), prev_y + decode_step(py - prev_y, k)
+
+    def _phase1_gain(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        """HC's phase-1 nominal gain times ``gain_scale``; with ``reference`` instead
+        ``gain_scale / σ_q``, ``σ_q²`` the variance of the belief the messages sent so far leave (the
+        uniform prior's variance combined with the precision ``2d²/σ_z²`` of each message, per axis):
+        the guide's own memory, no read of the scout's."""
+        if self.options.reference:
+            return self.options.gain_scale / np.sqrt(reference_variance(self.g_lam, *self._v0))
+        d = super()._phase1_gain(px, py)
+        return d if self.options.gain_scale == 1.0 else d * self.options.gain_scale
+
+    def _guide_reference(self, obs: GuideObservation, m: np.ndarray) -> None:
+        """Phase-1 rows: ``m = d·(g − q)``, ``q`` the scout's estimate decoded from its last move and
+        ``d = min(d_nom, 1/|g − q|)`` (HC's genie power rule; the scout knows the ``d`` used)."""
+        qx, qy = self._reference(self.g_prev_x, self.g_prev_y, obs.px, obs.py)
+        self.g_prev_x, self.g_prev_y = obs.px.copy(), obs.py.copy()
+        rows = np.flatnonzero(~self.guide_phase2)
+        if not rows.size:
+            return
+        ux = obs.gx[rows] - qx[rows]
+        uy = obs.gy[rows] - qy[rows]
+        d = np.minimum(self.d_nominal[rows], _UNIT / np.maximum(np.sqrt(ux * ux + uy * uy), 1e-300))
+        m[rows] = d * ux + 1j * (d * uy)
+        self.d_used[rows] = d
+        self.g_lam[rows] += (2.0 / self.noise_var) * (d * d)
+
+    def _scout_phase1(self, obs: ScoutObservation) -> tuple[np.ndarray, np.ndarray]:
+        """HC's scout with the phase-1 options: with ``reference`` the estimates are ``ĝ = q + m̂/d`` and
+        the moves encode the new estimate; with ``xi_phase1`` the belief first takes in ξ = 0."""
+        opts = self.options
+        phase2 = self.scout_phase2 | obs.xi if self.t > 0 else self.scout_phase2
+        rows = np.flatnonzero(~phase2)
+        mhat = obs.mhat
+        if opts.reference:
+            qx, qy = self._reference(self.s_prev_x, self.s_prev_y, obs.px, obs.py)
+            self.s_prev_x, self.s_prev_y = obs.px.copy(), obs.py.copy()
+            if rows.size:  # HC's update reads ĝ = p + m̂'/d: m̂' = m̂ + d·(q − p) makes it q + m̂/d
+                mhat = mhat.copy()
+                d = self.d_used[rows]
+                mhat[rows] += d * (qx[rows] - obs.px[rows]) + 1j * (d * (qy[rows] - obs.py[rows]))
+        if opts.xi_phase1 and self.t > 0 and self.config.context and rows.size:
+            self._xi_zero_update(obs, rows)  # phase-1 rows have ξ = 0
+        if opts.active:
+            self.frozen = self.store.a.wrow if self.params.residual else None
+        ax, ay = super().scout(ScoutObservation(mhat, obs.px, obs.py, obs.xi))
+        self.frozen = None
+        if opts.reference and rows.size:
+            k = self.config.k
+            ax[rows] = encode_step(self.b2x[rows] - obs.px[rows], k)
+            ay[rows] = encode_step(self.b2y[rows] - obs.py[rows], k)
+        return ax, ay
+
+    def _xi_zero_update(self, obs: ScoutObservation, rows: np.ndarray) -> None:
+        """ξ = 0 at p in phase 1 (rows ``rows``): the belief becomes the moment-matched Gaussian of
+        itself outside the context box (:func:`~effcomm.heuristics.search_phase1.outside_box_moments`)."""
+        c = self.config
+        lam, wx, wy = outside_box_moments(
+            self.lam[rows],
+            self.wx[rows],
+            self.wy[rows],
+            obs.px[rows],
+            obs.py[rows],
+            c.k / 2.0,
+            float(c.height),
+            float(c.width),
+        )
+        self.lam[rows], self.wx[rows], self.wy[rows] = lam, wx, wy
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         d = super().diagnostics()
