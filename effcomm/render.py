@@ -102,7 +102,7 @@ class FrameRenderer:
         self._zooms = [self._make_zoom(corner) for corner in ((0, 0), (1, 0), (0, 1), (1, 1))]
 
         ax = self.ax_msg
-        sd = float(np.sqrt(config.noise_var / 2.0))
+        sd = float(np.sqrt(config.max_noise_var / 2.0))
         lim = float(min(1.25 + 3.0 * sd, 8.0))
         ax.add_patch(Circle((0.0, 0.0), 1.0, fill=False, ls=":", ec="k", lw=0.8))
         ax.axhline(0.0, color="0.85", lw=0.5)

@@ -341,7 +341,7 @@ def test_the_loader_feeds_the_runs_snr(snr_checkpoint: Path) -> None:
         RMADDPG.load(snr_checkpoint, env=GuideScoutVecEnv(SMALL, n_envs=2))
 
 
-def test_train_cli_runs_a_ranged_warm_start(tmp_path: Path) -> None:
+def test_train_cli_runs_a_ranged_warm_start_and_rmaddpg_updates(tmp_path: Path) -> None:
     from agents import train
 
     status = train.main(
@@ -351,10 +351,8 @@ def test_train_cli_runs_a_ranged_warm_start(tmp_path: Path) -> None:
             *("--height", "32", "--width", "32", "--k", "4", "--steps-max", "10"),
             "--hyperparams",
             "warm_start={updates: 3, batch_size: 16}",
-            "n_timesteps=0",
-            "eval_episodes=256",
-            "final_eval_episodes=256",
-            "warm_start_eval_every=0",
+            *("n_timesteps=640", "n_envs=32", "learning_starts=320", "eval_freq=320", "checkpoint_freq=0"),
+            *("eval_episodes=256", "final_eval_episodes=256", "warm_start_eval_every=0"),
             *("-f", str(tmp_path), "--verbose", "0"),
         ]
     )
@@ -363,6 +361,9 @@ def test_train_cli_runs_a_ranged_warm_start(tmp_path: Path) -> None:
     record = yaml.safe_load((run_dir / "config.yml").read_text())
     assert record["env"]["snr_db_range"] == [-10.0, 5.0] and record["env"]["observe_snr"] is True
     assert record["warm_start"]["updates"] == 3 and record["final_eval"]["episodes"] == 256
+    assert record["updates_done"] > 0  # R-MADDPG's own updates read the stored SNRs
+    rows = (run_dir / "evaluations.csv").read_text().splitlines()
+    assert len(rows) == 3  # header + two in-training evaluations (with their pictures) over the range
     assert load_rmaddpg(run_dir / "final_model.zip").policy.observe_snr
 
 

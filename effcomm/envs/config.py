@@ -93,6 +93,12 @@ class GuideScoutConfig:
         return noise_variance(self.snr_db)
 
     @property
+    def max_noise_var(self) -> float:
+        """σ_z² of the noisiest episode: the fixed SNR's, or with ``snr_db_range`` its lowest SNR's (e.g. the
+        extent of a drawing of received symbols)."""
+        return noise_variance(self.snr_db if self.snr_db_range is None else self.snr_db_range[0])
+
+    @property
     def start(self) -> tuple[float, float]:
         """p⁽⁰⁾ = (H/2, W/2)."""
         return (self.height / 2.0, self.width / 2.0)
