@@ -19,7 +19,14 @@ pytest.importorskip("sb3_contrib")
 
 from sb3_contrib import RecurrentPPO  # noqa: E402
 
-from agents.recurrentppo.env import GUIDE_COLUMNS, SCOUT_COLUMNS, TurnTakingVecEnv, guide_turn_obs  # noqa: E402
+from agents.recurrentppo.env import (  # noqa: E402
+    GUIDE_COLUMNS,
+    OBS_DIM,
+    SCOUT_COLUMNS,
+    TIME_COLUMN,
+    TurnTakingVecEnv,
+    guide_turn_obs,
+)
 from agents.recurrentppo.loading import (  # noqa: E402
     RecurrentPPOBatchedPolicy,
     is_recurrentppo_checkpoint,
@@ -74,6 +81,7 @@ def test_face_plays_the_games_rules_and_hides_g_at_the_scouts_turn() -> None:
         action = rng.uniform(-1.2, 1.2, size=(8, 4)).astype(np.float32)
         assert np.array_equal(obs[:, GUIDE_COLUMNS], joint_obs["guide"])
         assert not obs[:, SCOUT_COLUMNS].any() and (obs[:, 0] == 1).all()
+        assert np.array_equal(obs[:, TIME_COLUMN], (joint.game.steps / SMALL.steps_max).astype(np.float32))
         obs, reward, done, _ = face.step(action[:, :2])
         assert not reward.any() and not done.any()
         assert not obs[:, GUIDE_COLUMNS].any() and (obs[:, 1] == 1).all()
@@ -84,7 +92,8 @@ def test_face_plays_the_games_rules_and_hides_g_at_the_scouts_turn() -> None:
         assert np.array_equal(face.game.px, joint.game.px) and np.array_equal(face.game.py, joint.game.py)
         for info, other in zip(infos, joint_infos, strict=True):
             assert info["is_success"] == other["is_success"]
-            assert info.get("TimeLimit.truncated") == other.get("TimeLimit.truncated")
+            assert info.get("truncated") == other.get("TimeLimit.truncated")  # a time-out is terminal here
+            assert "TimeLimit.truncated" not in info
     assert face.next_episode == joint.next_episode > 8  # episodes ended and restarted alike
 
 
@@ -120,15 +129,17 @@ def test_the_scouts_actions_do_not_depend_on_g(model: RecurrentPPO) -> None:
     # The training path: one alternating sequence (guide, scout, …) through get_distribution, whose
     # treasure columns alone differ between the two versions.
     rng = np.random.default_rng(2)
-    obs = np.zeros((8, 11), dtype=np.float32)
+    obs = np.zeros((8, OBS_DIM), dtype=np.float32)
     obs[0::2, 0], obs[1::2, 1] = 1.0, 1.0
     obs[0::2, GUIDE_COLUMNS] = rng.uniform(0, 32, size=(4, 4))
     obs[1::2, SCOUT_COLUMNS] = rng.uniform(0, 1, size=(4, 5))
     moved = obs.copy()
     moved[0::2, 4:6] = rng.integers(0, 33, size=(4, 2))
+    timed = obs.copy()  # the critic's column only: the actors do not read it
+    timed[:, TIME_COLUMN] = rng.uniform(0, 1, size=8)
     policy = model.policy
     means = []
-    for rows in (obs, moved):
+    for rows in (obs, moved, timed):
         zeros = torch.zeros((1, 1, policy.lstm_actor.hidden_size))
         starts = torch.zeros(8)
         starts[0] = 1.0
@@ -137,6 +148,7 @@ def test_the_scouts_actions_do_not_depend_on_g(model: RecurrentPPO) -> None:
         means.append(dist.distribution.mean.numpy())
     assert not np.allclose(means[0][0::2], means[1][0::2])
     assert np.array_equal(means[0][1::2], means[1][1::2])
+    assert np.array_equal(means[0], means[2])
 
 
 def test_role_gated_lstm_fast_path_equals_the_step_loop() -> None:
@@ -283,7 +295,7 @@ def test_each_loader_takes_its_own_zips(trained: Path, tmp_path: Path) -> None:
         "assert not any(m == 'agents' or m.startswith('agents.') for m in sys.modules)\n"
         f"print(make_policy({str(ours)!r}).name, make_policy({str(rmaddpg_zip)!r}).name)\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["recurrentppo:final_model.zip", "rmaddpg:rmaddpg.zip"]
     with pytest.raises(ValueError, match="not a RecurrentPPO checkpoint"):

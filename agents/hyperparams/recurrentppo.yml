@@ -7,6 +7,7 @@
 default:
   n_timesteps: 12_000_000     # turns (6e6 game steps); about an hour on one loaded core: docs/recurrentppo.md
   n_envs: 128                 # parallel games, always on the same turn
+  normalize_reward: true      # VecNormalize(norm_obs=False): the critic fits returns of order 1
   n_steps: 90                 # turns per game per rollout = 45 game steps (one paper episode); even
   batch_size: 2880            # turns per minibatch (4 per epoch)
   n_epochs: 5

@@ -14,7 +14,12 @@ like the turns of the PettingZoo AEC face (:mod:`effcomm.envs.aec`):
   (:meth:`~effcomm.envs.game.GuideScoutGame.move`); the reward is the game's shaping reward of Eqs. (9)–(11)
   for this game step, the return both roles maximise. Episodes end here (arrival or ``steps_max`` steps)
   and restart in place with the guide's turn of the next episode (SB3 auto-reset:
-  ``terminal_observation``, ``TimeLimit.truncated``, the Monitor-style ``episode`` entry, ``is_success``).
+  ``terminal_observation``, the Monitor-style ``episode`` entry, ``is_success``, and ``truncated`` for a
+  time-out).
+
+A time-out is terminal, not SB3's ``TimeLimit.truncated``: the game ends at ``steps_max`` (the failure
+P_fail counts), there is nothing after it to bootstrap, and the critic's LSTM can count the steps taken.
+Bootstrapping it with a time-unaware value would make the value targets those of an endless episode.
 
 All sub-envs are always on the same turn (every episode starts with the guide), so one vector step is the
 same role everywhere. Every observation is one ``Box`` row of :data:`OBS_DIM` numbers in world units:
@@ -25,7 +30,11 @@ columns    content                                         guide turn / scout tu
 0, 1       role flags (is_guide, is_scout)                 (1, 0) / (0, 1)
 2 … 5      o₁ = (p_x, p_y, g_x, g_y)                       set / **zero**
 6 … 10     o₂ = (Re m̂, Im m̂, p_x, p_y, ξ)                  zero / set
+11         t / steps_max, game steps taken (critic only)   set / set
 =========  ==============================================  ==========================
+
+Column 11 is read by the centralized critic only, never by the actors (:mod:`agents.recurrentppo.policies`):
+with time-outs terminal (below) the value depends on the steps left.
 
 :func:`guide_turn_obs` and :func:`scout_turn_obs` build these rows, here and in the checkpoint loader
 (:mod:`agents.recurrentppo.loading`), so a trained policy sees the same numbers in ``effcomm eval`` as in
@@ -53,7 +62,8 @@ SCOUT = 1
 ROLE_COLUMNS = slice(0, 2)
 GUIDE_COLUMNS = slice(2, 6)
 SCOUT_COLUMNS = slice(6, 11)
-OBS_DIM = 11
+TIME_COLUMN = 11
+OBS_DIM = 12
 
 
 def turn_observation_space(config: GuideScoutConfig) -> spaces.Box:
@@ -62,32 +72,41 @@ def turn_observation_space(config: GuideScoutConfig) -> spaces.Box:
     :param config: the game.
     """
     h, w, inf = float(config.height), float(config.width), np.inf
-    low = np.array([0, 0, 0, 0, 0, 0, -inf, -inf, 0, 0, 0], dtype=np.float32)
-    high = np.array([1, 1, h, w, h, w, inf, inf, h, w, 1], dtype=np.float32)
+    low = np.array([0, 0, 0, 0, 0, 0, -inf, -inf, 0, 0, 0, 0], dtype=np.float32)
+    high = np.array([1, 1, h, w, h, w, inf, inf, h, w, 1, 1], dtype=np.float32)
     return spaces.Box(low=low, high=high, dtype=np.float32)
 
 
-def guide_turn_obs(px: np.ndarray, py: np.ndarray, gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+def guide_turn_obs(
+    px: np.ndarray, py: np.ndarray, gx: np.ndarray, gy: np.ndarray, t: np.ndarray | None = None
+) -> np.ndarray:
     """Rows ``(n, OBS_DIM)`` of the guide's turn: flags (1, 0), o₁ = (p, g), the scout's columns zero.
 
     :param px: scout x ``(n,)``. :param py: scout y. :param gx: treasure x. :param gy: treasure y.
+    :param t: the critic's column, t / steps_max (None: 0; the actors do not read it).
     """
     obs = np.zeros((px.shape[0], OBS_DIM), dtype=np.float32)
     obs[:, 0] = 1.0
     obs[:, GUIDE_COLUMNS] = np.stack([px, py, gx, gy], axis=1)
+    if t is not None:
+        obs[:, TIME_COLUMN] = t
     return obs
 
 
-def scout_turn_obs(mhat: np.ndarray, px: np.ndarray, py: np.ndarray, xi: np.ndarray) -> np.ndarray:
+def scout_turn_obs(
+    mhat: np.ndarray, px: np.ndarray, py: np.ndarray, xi: np.ndarray, t: np.ndarray | None = None
+) -> np.ndarray:
     """Rows ``(n, OBS_DIM)`` of the scout's turn: flags (0, 1), o₂ = (m̂, p, ξ), the guide's columns zero
     (no argument can carry g).
 
     :param mhat: received symbols ``(n,)`` complex. :param px: scout x. :param py: scout y.
-    :param xi: context bits ``(n,)``.
+    :param xi: context bits ``(n,)``. :param t: the critic's column (see :func:`guide_turn_obs`).
     """
     obs = np.zeros((px.shape[0], OBS_DIM), dtype=np.float32)
     obs[:, 1] = 1.0
     obs[:, SCOUT_COLUMNS] = np.stack([mhat.real, mhat.imag, px, py, np.asarray(xi, dtype=np.float64)], axis=1)
+    if t is not None:
+        obs[:, TIME_COLUMN] = t
     return obs
 
 
@@ -111,9 +130,10 @@ class TurnTakingVecEnv(GuideScoutVecEnv):
 
     def _turn_obs(self) -> np.ndarray:
         game = self.game
+        t = game.steps / self.config.steps_max
         if self.turn == GUIDE:
-            return guide_turn_obs(game.px, game.py, game.gx, game.gy)
-        return scout_turn_obs(game.mhat, game.px, game.py, game.xi)
+            return guide_turn_obs(game.px, game.py, game.gx, game.gy, t)
+        return scout_turn_obs(game.mhat, game.px, game.py, game.xi, t)
 
     def reset(self) -> VecEnvObs:
         """Start ``n_envs`` episodes (the stream as :class:`GuideScoutVecEnv` says); the guide's turn."""
@@ -149,7 +169,7 @@ class TurnTakingVecEnv(GuideScoutVecEnv):
             now = time.time()
             for i in idx:
                 infos[i]["terminal_observation"] = last[i].copy()
-                infos[i]["TimeLimit.truncated"] = bool(result.truncated[i])
+                infos[i]["truncated"] = bool(result.truncated[i])  # terminal (module docstring)
                 infos[i]["episode"] = {
                     "r": float(self.ep_return[i]),
                     "l": int(game.steps[i]),

@@ -20,7 +20,8 @@ padding are sb3-contrib's (the state is one ``(1, n, 2·role_lstm_size)`` tensor
 
 Features (:class:`TurnFeatures`, a fixed map of the observation, no parameters): the role flags; for the
 guide, p and g scaled to [−1, 1], (g − p)/world and clip((g − p)/k, ±1) (the same features as R-MADDPG's
-guide, a function of o₁); for the scout, (Re m̂, Im m̂, p scaled to [−1, 1], ξ).
+guide, a function of o₁); for the scout, (Re m̂, Im m̂, p scaled to [−1, 1], ξ); for the critic only,
+t / steps_max (the value of a finite-horizon game depends on the steps left; the actors never read it).
 """
 
 from __future__ import annotations
@@ -34,13 +35,15 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from agents.recurrentppo.env import GUIDE_COLUMNS, OBS_DIM, SCOUT_COLUMNS
+from agents.recurrentppo.env import GUIDE_COLUMNS, OBS_DIM, SCOUT_COLUMNS, TIME_COLUMN
 
 #: Columns of the features (:class:`TurnFeatures`).
 FLAG_FEATURES = slice(0, 2)
 GUIDE_FEATURES = slice(2, 10)
 SCOUT_FEATURES = slice(10, 15)
-FEATURES_DIM = 15
+#: Read by the critic only: t / steps_max.
+CRITIC_FEATURES = slice(15, 16)
+FEATURES_DIM = 16
 #: Policy kwargs fixed by the design (a different value would share or drop the roles' memories).
 FIXED_KWARGS = (
     "lstm_hidden_size",
@@ -89,6 +92,7 @@ class TurnFeatures(BaseFeaturesExtractor):
                 scout[:, 0:2],
                 2.0 * scout[:, 2:4] / self.world - 1.0,
                 scout[:, 4:5],
+                obs[:, TIME_COLUMN : TIME_COLUMN + 1],
             ),
             dim=1,
         )

@@ -18,7 +18,10 @@ run's own, :data:`RUN_KEYS`). A run writes ``<log-folder>/recurrentppo/<EnvId>_<
   ``seed + 3_000_000`` (never the figures' seed 0); ``scalars.csv`` — every TensorBoard scalar.
 
 Training episodes come from stream ``seed + 1_000_000``. A timestep is one turn of one sub-env (a game
-step is two). ``--resume`` is not offered for this learner (one-line error).
+step is two). ``normalize_reward: true`` scales the rewards the learner sees by the running standard
+deviation of the discounted return (SB3's ``VecNormalize``, observations untouched, so a checkpoint needs
+no statistics to act); episode returns in TensorBoard and every evaluation are the game's own.
+``--resume`` is not offered for this learner (one-line error).
 """
 
 from __future__ import annotations
@@ -57,7 +60,15 @@ NOT_HYPERPARAMS = {
     "_init_setup_model",
 }
 #: Keys used by the training script itself.
-RUN_KEYS = {"n_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq", "final_eval_episodes"}
+RUN_KEYS = {
+    "n_timesteps",
+    "n_envs",
+    "normalize_reward",
+    "eval_freq",
+    "eval_episodes",
+    "checkpoint_freq",
+    "final_eval_episodes",
+}
 #: Range checks of hyperparameters: key → (kind, low, high, low is exclusive); kind "int" or "float";
 #: ``None`` is accepted where the algorithm takes it (``clip_range_vf``, ``target_kl``).
 CHECKS: dict[str, tuple[str, float, float, bool]] = {
@@ -138,6 +149,8 @@ def validate(params: dict[str, Any]) -> None:
     if params.get("n_steps", 2) % 2:
         raise ValueError(f"n_steps must be even (a game step is two turns), got {params['n_steps']!r}")
     learning_rate_schedule(params.get("learning_rate", 3e-4))
+    if not isinstance(params.get("normalize_reward", False), bool):
+        raise ValueError(f"normalize_reward must be true or false, got {params['normalize_reward']!r}")
     if not isinstance(params.get("policy_kwargs") or {}, dict):
         raise ValueError(f"policy_kwargs must be a mapping, got {params['policy_kwargs']!r}")
 
@@ -197,10 +210,19 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads)
     env = TurnTakingVecEnv(config, n_envs=n_envs, seed=args.seed, stream_offset=TRAIN_STREAM_OFFSET)
+    train_env: Any = env
+    if params.get(
+        "normalize_reward"
+    ):  # the learner's scaling (rl-zoo's `normalize`); rewards stay the game's
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        train_env = VecNormalize(
+            env, norm_obs=False, norm_reward=True, gamma=float(params.get("gamma", 0.99))
+        )
     try:  # constructing the model checks the policy's arguments before anything is written
         model = RecurrentPPO(
             TurnLstmPolicy,
-            env,
+            train_env,
             seed=args.seed,
             verbose=max(args.verbose - 1, 0),
             device=args.device,
