@@ -16,11 +16,13 @@ from effcomm.heuristics.search_store import StoreArrays
 from effcomm.policies import make_policy
 from effcomm.runner import run_episodes
 
-ALL_OFF = "hc-search:search=false,residual=false,xi_split=false"
+#: The phase-1 options all off (whatever the defaults): HC (Search) as issue 4 made it.
+P1_OFF = "reference=false,xi_phase1=false,gain_scale=1"
+ALL_OFF = f"hc-search:search=false,residual=false,xi_split=false,{P1_OFF}"
 ONLY = {
-    "search": "hc-search:search=true,residual=false,xi_split=false",
-    "residual": "hc-search:search=false,residual=true,xi_split=false",
-    "xi_split": "hc-search:search=false,residual=false,xi_split=true",
+    "search": f"hc-search:search=true,residual=false,xi_split=false,{P1_OFF}",
+    "residual": f"hc-search:search=false,residual=true,xi_split=false,{P1_OFF}",
+    "xi_split": f"hc-search:search=false,residual=false,xi_split=true,{P1_OFF}",
 }
 
 
@@ -68,6 +70,7 @@ def test_each_option_switches_and_power_is_bounded():
         {"xi_split": False},
         {"residual": False, "search": False},
         {"split_below": 0.6},
+        {"reference": False, "xi_phase1": False, "gain_scale": 1.0},
     ],
 )
 def test_compiled_backend_plays_the_numpy_reference_exactly(snr, options):
@@ -292,6 +295,8 @@ def test_guide_does_not_write_the_scouts_memory():
         "wx",
         "wy",
         "scout_phase2",
+        "s_prev_x",
+        "s_prev_y",
         "win",
         "wrow",
         "Px",
@@ -374,8 +379,6 @@ def test_search_options_are_a_validated_dataclass():
 
 # -- the phase-1 options (issue 13) -------------------------------------------------------------------
 
-#: The phase-1 options all off (whatever the defaults): today's HC (Search).
-P1_OFF = "reference=false,xi_phase1=false,gain_scale=1"
 P1_ONLY = {
     "reference": "reference=true,xi_phase1=false,gain_scale=1",
     "xi_phase1": "reference=false,xi_phase1=true,gain_scale=1",
@@ -512,7 +515,7 @@ def test_reference_guide_runs_on_its_own_observations(spec):
     assert checked[1] > 0 or full.options.residual
 
 
-@pytest.mark.parametrize("spec", ["hc-search", "hc-search:reference=true,xi_phase1=true,gain_scale=2"])
+@pytest.mark.parametrize("spec", ["hc-search", "hc-search:residual=false", f"hc-search:{P1_OFF}"])
 def test_scout_reads_none_of_the_guides_memory(spec):
     """The guide's own memory (the position it saw last, the precision it sent, its nominal gains and
     phase) is hidden from the scout (set to NaN while the scout acts): the episodes do not change."""

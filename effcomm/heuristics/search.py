@@ -80,7 +80,7 @@ from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideObservation, ScoutObservation
 from effcomm.heuristics.hc import _UNIT, HCOptions, HeuristicTwoPhase
 from effcomm.heuristics.search_phase1 import (
-    decode_step,
+    decode_target,
     encode_step,
     outside_box_moments,
     prior_variance,
@@ -146,9 +146,9 @@ class SearchOptions(HCOptions):
     xi_split: bool = True
     split_below: float = 0.3
     backend: Backend = "numba"
-    reference: bool = False
-    gain_scale: float = 1.0
-    xi_phase1: bool = False
+    reference: bool = True
+    gain_scale: float = 2.0
+    xi_phase1: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -205,7 +205,8 @@ class HeuristicSearch(HeuristicTwoPhase):
     def warm_up(self, config: GuideScoutConfig) -> None:
         """Load (or compile, the first time) the compiled kernels by playing a few episodes, so that
         worker processes forked afterwards start with them (the evaluator calls this)."""
-        if not (self._backend.compiled and self.options.active):
+        opts = self.options
+        if not ((self._backend.compiled and opts.active) or opts.phase1_active):  # phase 1: compiled too
             return
         from effcomm.runner import run_episodes
 
@@ -315,7 +316,7 @@ class HeuristicSearch(HeuristicTwoPhase):
     ) -> tuple[np.ndarray, np.ndarray]:
         """The scout's estimate after the last step, from its last two positions (both agents see them)."""
         k = self.config.k
-        return prev_x + decode_step(px - prev_x, k), prev_y + decode_step(py - prev_y, k)
+        return decode_target(prev_x, px, k), decode_target(prev_y, py, k)
 
     def _phase1_gain(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
         """HC's phase-1 nominal gain times ``gain_scale``; with ``reference`` instead

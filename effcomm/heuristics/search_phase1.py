@@ -19,13 +19,16 @@ Phase 1 is HC's (Algorithm 1): the scout's belief is a Gaussian likelihood ``N(�
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from scipy import special
+from numba import njit
 
 __all__ = [
     "MOVE_BAND",
     "MOVE_SCALE",
     "decode_step",
+    "decode_target",
     "encode_step",
     "outside_box_moments",
     "prior_variance",
@@ -38,8 +41,8 @@ MOVE_BAND = 1.0 / 16.0
 MOVE_SCALE = 64.0
 #: Standardised distances are clipped to ±Z_FAR (the normal's mass beyond is below 1e-300).
 Z_FAR = 38.0
-_INV_SQRT2 = 1.0 / np.sqrt(2.0)
-_INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
+_INV_SQRT2 = 1.0 / math.sqrt(2.0)
+_INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 
 
 def encode_step(e: np.ndarray, k: float) -> np.ndarray:
@@ -50,12 +53,8 @@ def encode_step(e: np.ndarray, k: float) -> np.ndarray:
     :param e: target minus position.
     :param k: the largest step.
     """
-    lim = k - MOVE_BAND
-    x = np.abs(e) - lim
-    far = x > 0.0
-    out = np.array(e, dtype=np.float64, copy=True)
-    xf = x[far]
-    out[far] = np.copysign(lim + MOVE_BAND * xf / (xf + MOVE_SCALE), out[far])
+    out = np.empty(np.shape(e))
+    _encode(np.ascontiguousarray(e, dtype=np.float64), float(k), out)
     return out
 
 
@@ -65,13 +64,42 @@ def decode_step(a: np.ndarray, k: float) -> np.ndarray:
     :param a: the step actually taken (new position minus old, one axis).
     :param k: the largest step.
     """
-    lim = k - MOVE_BAND
-    y = np.abs(a) - lim
-    far = y > 0.0
-    out = np.array(a, dtype=np.float64, copy=True)
-    yf = np.minimum(y[far], MOVE_BAND * (1.0 - 1e-9))
-    out[far] = np.copysign(lim + MOVE_SCALE * yf / (MOVE_BAND - yf), out[far])
+    out = np.empty(np.shape(a))
+    _decode(np.ascontiguousarray(a, dtype=np.float64), float(k), out)
     return out
+
+
+def decode_target(prev: np.ndarray, cur: np.ndarray, k: float) -> np.ndarray:
+    """The target of the scout's last step from its last two positions, ``prev + decode(cur − prev)``.
+
+    :param prev: position before the step (one axis). :param cur: position after it.
+    :param k: the largest step.
+    """
+    out = np.empty(np.shape(cur))
+    _decode(np.ascontiguousarray(cur - prev), float(k), out)
+    out += prev
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _encode(e: np.ndarray, k: float, out: np.ndarray) -> None:  # pragma: no cover  (compiled)
+    lim = k - MOVE_BAND
+    for i in range(e.shape[0]):
+        x = abs(e[i]) - lim
+        out[i] = e[i] if x <= 0.0 else math.copysign(lim + MOVE_BAND * x / (x + MOVE_SCALE), e[i])
+
+
+@njit(cache=True, error_model="numpy")
+def _decode(a: np.ndarray, k: float, out: np.ndarray) -> None:  # pragma: no cover  (compiled)
+    lim = k - MOVE_BAND
+    top = MOVE_BAND * (1.0 - 1e-9)
+    for i in range(a.shape[0]):
+        y = abs(a[i]) - lim
+        if y <= 0.0:
+            out[i] = a[i]
+        else:
+            y = min(y, top)
+            out[i] = math.copysign(lim + MOVE_SCALE * y / (MOVE_BAND - y), a[i])
 
 
 def prior_variance(size: float) -> float:
@@ -108,36 +136,61 @@ def outside_box_moments(
     where it reaches the world's edge it is extended to infinity (no cell lies beyond, so that mass goes
     too). ``μ'`` is the per-axis mean of the product, ``v'`` the mean of its two per-axis variances, but
     never less than ``1/Λ`` (a box in the belief's tail would narrow it a little; the belief is kept
-    as wide as the messages made it).
+    as wide as the messages made it). Per row (compiled; :func:`_outside_box_row`).
 
     :param lam: precision ``Λ`` (> 0). :param wx: ``Λ·μ_x``. :param wy: ``Λ·μ_y``.
     :param px: scout position, x. :param py: y. :param half_k: ``k/2``.
     :param height: world height. :param width: world width.
-    :returns: ``(Λ', Λ'μ'_x, Λ'μ'_y)``.
+    :returns: ``(Λ', Λ'μ'_x, Λ'μ'_y)`` (new arrays).
     """
-    v = 1.0 / lam
-    s = np.sqrt(v)
-    parts = []
-    for w, p, size in ((wx, px, height), (wy, py, width)):
-        mu = w / lam
-        lo, hi = np.ceil(p - half_k), np.floor(p + half_k)
-        a = np.where(lo <= 0.0, -Z_FAR, np.clip((lo - 0.5 - mu) / s, -Z_FAR, Z_FAR))
-        b = np.where(hi >= size, Z_FAR, np.clip((hi + 0.5 - mu) / s, -Z_FAR, Z_FAR))
-        mass = 0.5 * (special.erfc(a * _INV_SQRT2) - special.erfc(b * _INV_SQRT2))
-        pa = np.exp(-0.5 * a * a) * _INV_SQRT_2PI
-        pb = np.exp(-0.5 * b * b) * _INV_SQRT_2PI
-        first = s * (pa - pb)  # ∫ over the axis's interval of (x − μ)·N(x; μ, v) dx
-        second = v * (mass + a * pa - b * pb)  # ∫ over the interval of (x − μ)²·N dx
-        parts.append((mu, mass, first, second))
-    (mux, mass_x, f1x, f2x), (muy, mass_y, f1y, f2y) = parts
-    outside = 1.0 - mass_x * mass_y
-    ok = outside > 1e-300
-    inv = 1.0 / np.where(ok, outside, 1.0)
-    dx = -(mass_y * f1x) * inv  # E[x − μ | outside]
-    dy = -(mass_x * f1y) * inv
-    var = 0.5 * (
-        np.maximum((v - mass_y * f2x) * inv - dx * dx, 0.0)
-        + np.maximum((v - mass_x * f2y) * inv - dy * dy, 0.0)
-    )
-    lam_new = 1.0 / np.where(ok & (var > v), var, v)
-    return lam_new, lam_new * np.where(ok, mux + dx, mux), lam_new * np.where(ok, muy + dy, muy)
+    lam, wx, wy = (np.array(v, dtype=np.float64, copy=True) for v in (lam, wx, wy))
+    px, py = (np.ascontiguousarray(v, dtype=np.float64) for v in (px, py))
+    _outside_box_rows(lam, wx, wy, px, py, float(half_k), float(height), float(width))
+    return lam, wx, wy
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _interval(mu: float, s: float, p: float, half_k: float, size: float) -> tuple[float, float, float]:
+    """One axis of the box for N(μ, s²): its mass, ∫(x − μ)N and ∫(x − μ)²N over the interval."""
+    lo = math.ceil(p - half_k)
+    hi = math.floor(p + half_k)
+    a = -Z_FAR if lo <= 0.0 else min(max((lo - 0.5 - mu) / s, -Z_FAR), Z_FAR)
+    b = Z_FAR if hi >= size else min(max((hi + 0.5 - mu) / s, -Z_FAR), Z_FAR)
+    mass = 0.5 * (math.erfc(a * _INV_SQRT2) - math.erfc(b * _INV_SQRT2))
+    pa = math.exp(-0.5 * a * a) * _INV_SQRT_2PI
+    pb = math.exp(-0.5 * b * b) * _INV_SQRT_2PI
+    return mass, s * (pa - pb), s * s * (mass + a * pa - b * pb)
+
+
+@njit(cache=True, error_model="numpy")
+def _outside_box_rows(
+    lam: np.ndarray,
+    wx: np.ndarray,
+    wy: np.ndarray,
+    px: np.ndarray,
+    py: np.ndarray,
+    half_k: float,
+    height: float,
+    width: float,
+) -> None:  # pragma: no cover  (compiled)
+    """:func:`outside_box_moments` in place, one row at a time."""
+    for r in range(lam.shape[0]):
+        v = 1.0 / lam[r]
+        s = math.sqrt(v)
+        mux = wx[r] / lam[r]
+        muy = wy[r] / lam[r]
+        mass_x, f1x, f2x = _interval(mux, s, px[r], half_k, height)
+        mass_y, f1y, f2y = _interval(muy, s, py[r], half_k, width)
+        outside = 1.0 - mass_x * mass_y
+        if not outside > 1e-300:
+            continue  # (the belief lies wholly in the box: ξ = 0 is impossible under it; kept)
+        dx = -(mass_y * f1x) / outside  # E[x − μ | outside]
+        dy = -(mass_x * f1y) / outside
+        var = 0.5 * (
+            max((v - mass_y * f2x) / outside - dx * dx, 0.0)
+            + max((v - mass_x * f2y) / outside - dy * dy, 0.0)
+        )
+        lam_new = 1.0 / var if var > v else lam[r]
+        lam[r] = lam_new
+        wx[r] = lam_new * (mux + dx)
+        wy[r] = lam_new * (muy + dy)
