@@ -106,6 +106,12 @@ def test_options_are_validated():
         "hc-search:residual=ternary",
         "hc-search:unknown=1",
         "hc-search:backend=cuda",
+        "hc-search:reference=maybe",
+        "hc-search:xi_phase1=1",
+        "hc-search:gain_scale=0",
+        "hc-search:gain_scale=-2",
+        "hc-search:gain_scale=inf",
+        "hc-search:gain_scale=big",
     ]:
         with pytest.raises(ValueError):
             make_policy(spec)
