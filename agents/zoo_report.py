@@ -24,6 +24,8 @@ from typing import Any
 from agents.train import HELDOUT_STREAM_OFFSET, PROJECT_ROOT
 
 INDEX = PROJECT_ROOT / "runs" / "zoo" / "index.csv"
+#: Index ``algo`` → the learner's name in folder READMEs.
+ALGO_TITLES = {"rmaddpg": "R-MADDPG", "recurrentppo": "RecurrentPPO (sb3-contrib)"}
 
 
 def index_rows(path: Path = INDEX) -> list[dict[str, str]]:
@@ -57,6 +59,8 @@ def compare(row: dict[str, str], episodes: int, offset: int, recompute: bool, wo
     hc = failure_probability("hc-2phase", config, episodes, stream, workers=workers).to_dict()
     return {
         "path": row["path"],
+        "algo": row["algo"],
+        "recipe": row.get("recipe", ""),
         "kind": row["kind"],
         "seed": int(row["seed"]),
         "snr_db": config.snr_db,
@@ -76,13 +80,15 @@ def compare(row: dict[str, str], episodes: int, offset: int, recompute: bool, wo
 def markdown(results: list[dict[str, Any]]) -> str:
     """The results as a Markdown table. :param results: outputs of :func:`compare`."""
     lines = [
-        "| model | kind | seed | held-out stream | P_fail (failures) | 95 % CI | HC (2 Phase) | beats HC |",
-        "|---|---|---|---|---|---|---|---|",
+        "| model | recipe | kind | seed | held-out stream | P_fail (failures) | 95 % CI | HC (2 Phase) "
+        "| beats HC |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         lo, hi = r["ci95"]
         lines.append(
-            f"| `{r['path']}` | {r['kind']} | {r['seed']} | {r['stream']} ({r['episodes']:,} ep.) | "
+            f"| `{r['path']}` | {r.get('recipe', '')} | {r['kind']} | {r['seed']} | "
+            f"{r['stream']} ({r['episodes']:,} ep.) | "
             f"{r['p_fail']:.2e} ({r['failures']}) | [{lo:.2e}, {hi:.2e}] | "
             f"{r['hc_2phase_p_fail']:.2e} ({r['hc_2phase_failures']}) | "
             f"{'yes' if r['beats_hc_2phase'] else 'no'} |"
@@ -101,9 +107,12 @@ def folder_readme(run_dir: Path, comparison: dict[str, Any] | None = None) -> st
     cfg = yaml.safe_load((run_dir / "config.yml").read_text())
     env = cfg["env"]
     rel = run_dir.resolve().relative_to(PROJECT_ROOT)
+    learner = ALGO_TITLES.get(str(cfg.get("algo")), str(cfg.get("algo")))
+    has_recipe = comparison is not None and comparison.get("recipe")
+    recipe = f", recipe `{comparison['recipe']}`" if comparison is not None and has_recipe else ""
     lines = [
-        f"# R-MADDPG, {cfg['env_id']} (SNR {env['snr_db']:g} dB, steps_max {env['steps_max']}, "
-        f"context {str(env['context']).lower()}), seed {cfg['seed']}",
+        f"# {learner}, {cfg['env_id']} (SNR {env['snr_db']:g} dB, steps_max {env['steps_max']}, "
+        f"context {str(env['context']).lower()}), seed {cfg['seed']}{recipe}",
         "",
         "Made by the project's own command, from the project root (one torch thread):",
         "",
@@ -128,7 +137,7 @@ def folder_readme(run_dir: Path, comparison: dict[str, Any] | None = None) -> st
             if (run_dir / "warm_start_evaluations.csv").exists()
             else ""
         )
-        + (", `evaluations.csv` (R-MADDPG's evaluations)" if (run_dir / "evaluations.csv").exists() else "")
+        + (", `evaluations.csv` (in-training evaluations)" if (run_dir / "evaluations.csv").exists() else "")
         + ".",
         "",
     ]

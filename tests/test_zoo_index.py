@@ -9,6 +9,8 @@ import pytest
 import yaml
 
 from agents.loading import load_rmaddpg
+from agents.recurrentppo.loading import load_recurrentppo
+from effcomm.policies import make_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = list(csv.DictReader((ROOT / "runs" / "zoo" / "index.csv").open()))
@@ -19,8 +21,9 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 def test_index_has_the_documented_columns() -> None:
     with (ROOT / "runs" / "zoo" / "index.csv").open() as handle:
         header = handle.readline().strip().split(",")
-    assert header == ["path", "algo", "snr_db", "steps_max", "context", "seed", "kind"]
+    assert header == ["path", "algo", "snr_db", "steps_max", "context", "seed", "kind", "recipe"]
     assert all(row["kind"] in ("final", "selected") and row["context"] in ("true", "false") for row in ROWS)
+    assert all(row["algo"] in ("rmaddpg", "recurrentppo") and row["recipe"] for row in ROWS)
 
 
 @pytest.mark.parametrize("row", ROWS, ids=[row["path"] for row in ROWS])
@@ -35,7 +38,16 @@ def test_every_row_loads_and_matches_its_config(row: dict[str, str]) -> None:
     assert float(cfg["env"]["snr_db"]) == float(row["snr_db"])
     assert int(cfg["env"]["steps_max"]) == int(row["steps_max"])
     assert cfg["env"]["context"] == (row["context"] == "true")
-    policy = load_rmaddpg(path).policy
-    assert policy.context == (row["context"] == "true") and policy.k == cfg["env"]["k"]
+    kwargs = (cfg.get("hyperparams") or {}).get("policy_kwargs") or {}
+    if row["algo"] == "recurrentppo":
+        model = load_recurrentppo(path)
+        assert model.observation_space is not None
+        assert make_policy(str(path)).name.startswith("recurrentppo:")
+    else:
+        policy = load_rmaddpg(path).policy
+        assert policy.context == (row["context"] == "true") and policy.k == cfg["env"]["k"]
+        # a recipe that says the channel gradient was stopped is one whose policy stopped it
+        assert policy.channel_gradient == ("no-channel-gradient" not in row["recipe"])
+        assert kwargs.get("channel_gradient", True) == policy.channel_gradient
     if row["kind"] == "final":
         assert (folder / "final_eval.json").is_file() and path.name == "final_model.zip"
