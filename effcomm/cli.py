@@ -108,7 +108,24 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
 
     p = sub.add_parser("curves", help="Fig. 1 (P_fail vs SNR) and Fig. 2 (P_fail vs steps_max): PNG + CSV")
     p.add_argument("--out", default="results/curves", help="output folder (default results/curves)")
-    p.add_argument("--policies", nargs="+", default=["hc-mmse", "hc-2phase"], help="policy specs to draw")
+    p.add_argument(
+        "--policies",
+        nargs="+",
+        default=["hc-mmse", "hc-2phase"],
+        help="policy specs drawn at every point (default hc-mmse hc-2phase)",
+    )
+    p.add_argument(
+        "--zoo",
+        metavar="INDEX.csv",
+        help="also draw the learned models of a zoo index (runs/zoo/index.csv) at the points they name",
+    )
+    p.add_argument(
+        "--zoo-recipe",
+        nargs="+",
+        default=["default"],
+        metavar="R",
+        help="the index's recipes drawn (default: default)",
+    )
     p.add_argument("--episodes", type=_positive_int, default=1_000_000, help="episodes per point")
     p.add_argument("--seed", type=_nonneg_int, default=0)
     p.add_argument("--snr-min", type=float, default=-10.0)
@@ -228,7 +245,7 @@ def _cmd_curves(args: argparse.Namespace) -> int:
     import numpy as np
 
     from effcomm.channel import validate_snr_db
-    from effcomm.curves import make_curves
+    from effcomm.curves import CurvePoint, make_curves
 
     if not args.snr_step > 0:
         raise ValueError(f"--snr-step must be > 0, got {args.snr_step}")
@@ -237,8 +254,8 @@ def _cmd_curves(args: argparse.Namespace) -> int:
         raise ValueError("--snr-max must be >= --snr-min")
     snrs = [float(x) for x in np.round(np.arange(lo, hi + 1e-9, args.snr_step), 6)]
 
-    def log(r: object) -> None:
-        print(json.dumps(r.to_dict()), file=sys.stderr)  # type: ignore[attr-defined]
+    def log(point: CurvePoint) -> None:
+        print(json.dumps(point.to_dict()), file=sys.stderr)  # one line per evaluation, learned ones too
 
     paths = make_curves(
         args.out,
@@ -250,6 +267,8 @@ def _cmd_curves(args: argparse.Namespace) -> int:
         workers=args.workers,
         progress=_progress(args),
         on_result=log,
+        zoo=args.zoo,
+        zoo_recipes=args.zoo_recipe,
     )
     print(json.dumps({k: str(v) for k, v in paths.items()}))
     return 0

@@ -4,14 +4,26 @@ Each point is a :func:`~effcomm.evaluation.failure_probability` run on the same 
 see the same episodes). The plots are log-scale with 95 % Wilson intervals; a point with no failure is
 drawn at its upper confidence bound as a ``v`` marker. Channel-only converses from
 :mod:`effcomm.limits` are drawn as reference lines, labelled with what they bound.
+
+Learned agents come from a zoo index (:func:`read_zoo_index`, ``runs/zoo/index.csv``): one row per
+(checkpoint, point) with the learner (``algo``), the point (``snr_db``, ``steps_max``), whether the scout
+sees the context bit, the training ``seed``, the ``kind`` of snapshot and the training ``recipe``. A row
+is evaluated only at the point it names, when that point is on a figure, on the same episodes as the
+heuristics. The core never imports an agent: a row's path is a spec that
+:func:`effcomm.policies.make_policy` resolves through its checkpoint loaders. A learned scheme is named
+``<algo>`` (``<algo>-nocontext`` when its scout does not see ξ); with several training seeds at a point it
+is drawn as the median over the seeds with their min–max band.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -21,6 +33,8 @@ from effcomm.io import atomic_write, atomic_write_text
 
 FIG1_SNRS = tuple(float(x) for x in np.arange(-10.0, 5.0 + 1e-9, 1.0))
 FIG2_STEPS = (40, 45, 50, 55)
+#: Columns of :func:`results_csv` (the fields of ``effcomm eval``'s JSON; :mod:`effcomm.sweep` builds
+#: its own columns on these).
 CSV_FIELDS = (
     "policy",
     "snr_db",
@@ -36,6 +50,197 @@ CSV_FIELDS = (
     "max_power",
     "seconds",
 )
+#: Columns of ``fig1.csv`` and ``fig2.csv``: ``policy`` is the scheme (a heuristic's spec as given, or
+#: ``<algo>[-nocontext]`` for a learned row), ``eval_seed`` the episodes' seed, ``spec`` the spec or
+#: checkpoint evaluated, ``seed`` a learned model's training seed and ``recipe`` its training recipe
+#: (both empty for a heuristic).
+CURVES_CSV_FIELDS = (
+    "policy",
+    "snr_db",
+    "steps_max",
+    "episodes",
+    "eval_seed",
+    "failures",
+    "p_fail",
+    "ci95_lo",
+    "ci95_hi",
+    "mean_steps",
+    "mean_power",
+    "max_power",
+    "seconds",
+    "spec",
+    "seed",
+    "recipe",
+    "context",
+)
+#: Columns a zoo index must have (others are ignored).
+ZOO_FIELDS = ("path", "algo", "snr_db", "steps_max", "context", "seed", "kind", "recipe")
+#: The recipe drawn unless others are named.
+DEFAULT_ZOO_RECIPES = ("default",)
+_SNR_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class ZooRow:
+    """One row of a zoo index: a trained checkpoint and the point it was trained for.
+
+    :param path: the checkpoint, resolved (see :func:`read_zoo_index`); a spec for
+        :func:`~effcomm.policies.make_policy`.
+    :param algo: the learner (``rmaddpg``, …).
+    :param snr_db: the point's SNR (dB).
+    :param steps_max: the point's episode length.
+    :param context: whether the scout observes ξ.
+    :param seed: the training seed.
+    :param kind: ``final`` or ``selected`` snapshot.
+    :param recipe: the training recipe (``default``, ``paper``, …).
+    """
+
+    path: str
+    algo: str
+    snr_db: float
+    steps_max: int
+    context: bool
+    seed: int
+    kind: str
+    recipe: str
+
+    @property
+    def scheme(self) -> str:
+        """The scheme's name on the figures: ``<algo>``, with ``-nocontext`` when the scout lacks ξ."""
+        return self.algo if self.context else f"{self.algo}-nocontext"
+
+
+@dataclass
+class CurvePoint:
+    """One row of a figure's CSV: a scheme evaluated at one point.
+
+    :param scheme: the ``policy`` column (heuristic spec as given, or :attr:`ZooRow.scheme`).
+    :param spec: the spec or checkpoint evaluated.
+    :param result: the evaluation (its ``seed`` is the episodes' seed).
+    :param train_seed: a learned model's training seed (None for a heuristic).
+    :param recipe: a learned model's recipe ('' for a heuristic).
+    """
+
+    scheme: str
+    spec: str
+    result: EvalResult
+    train_seed: int | None = None
+    recipe: str = ""
+
+    @property
+    def learned(self) -> bool:
+        """Whether the row is a learned model's (it has a training seed)."""
+        return self.train_seed is not None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The row's values by :data:`CURVES_CSV_FIELDS` (and the game's other parameters)."""
+        r = self.result
+        d = {**r.config, **r.to_dict()}
+        d["ci95_lo"], d["ci95_hi"] = r.ci95
+        del d["ci95"], d["config"]
+        d["eval_seed"] = d.pop("seed")
+        d.update(
+            policy=self.scheme,
+            spec=self.spec,
+            seed="" if self.train_seed is None else self.train_seed,
+            recipe=self.recipe,
+        )
+        return d
+
+
+def _parse_bool(text: str) -> bool:
+    low = text.strip().lower()
+    if low in ("true", "1", "yes"):
+        return True
+    if low in ("false", "0", "no"):
+        return False
+    raise ValueError(f"expected true or false, got {text!r}")
+
+
+def _resolve(path: str, index: Path) -> str | None:
+    """A row's checkpoint: as written if it exists from the current directory (or is absolute), else
+    under the index's folder or the first of its parents where it exists; None if nowhere."""
+    p = Path(path)
+    if p.is_absolute() or p.exists():
+        return path if p.exists() else None
+    for folder in index.resolve().parents:
+        if (folder / p).exists():
+            return str(folder / p)
+    return None
+
+
+def read_zoo_index(index: str | Path, recipes: Sequence[str] | None = DEFAULT_ZOO_RECIPES) -> list[ZooRow]:
+    """The rows of a zoo index (CSV with the columns :data:`ZOO_FIELDS`) whose recipe is chosen.
+
+    A relative path is taken from the current directory if it exists there, else from the index's folder
+    or the first of its parents where it exists (``runs/zoo/index.csv`` names paths from the project
+    root), so the index works from any directory.
+
+    :param index: the CSV file.
+    :param recipes: the recipes kept (None: all).
+    :raises FileNotFoundError: no such index (one line).
+    :raises ValueError: missing columns, a bad value, a kept row whose checkpoint does not exist, or a
+        recipe that no row has (one line, naming the file and line).
+    """
+    index = Path(index)
+    if not index.is_file():
+        raise FileNotFoundError(f"zoo index {str(index)!r} not found")
+    with open(index, newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        header = reader.fieldnames or []
+        missing = [f for f in ZOO_FIELDS if f not in header]
+        if missing:
+            raise ValueError(
+                f"zoo index {str(index)!r}: columns {','.join(header) or '(none)'} lack "
+                f"{', '.join(missing)} (expected {','.join(ZOO_FIELDS)})"
+            )
+        raw = [(reader.line_num, dict(row)) for row in reader]
+    rows: list[ZooRow] = []
+    seen_recipes: set[str] = set()
+    for line, row in raw:
+        where = f"zoo index {str(index)!r} line {line}"
+        values = {f: (row.get(f) or "").strip() for f in ZOO_FIELDS}
+        empty = [f for f, v in values.items() if not v]
+        if empty:
+            raise ValueError(f"{where}: empty {', '.join(empty)}")
+        seen_recipes.add(values["recipe"])
+        if recipes is not None and values["recipe"] not in recipes:
+            continue
+        try:
+            snr_db = float(values["snr_db"])
+            if not math.isfinite(snr_db):
+                raise ValueError(f"snr_db must be finite, got {values['snr_db']!r}")
+            steps_max, seed = int(values["steps_max"]), int(values["seed"])
+            if steps_max < 1 or seed < 0:
+                raise ValueError(f"need steps_max >= 1 and seed >= 0, got {steps_max}, {seed}")
+            context = _parse_bool(values["context"])
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+        path = _resolve(values["path"], index)
+        if path is None:
+            raise ValueError(
+                f"{where}: checkpoint {values['path']!r} not found (from the current directory or "
+                "the index's folders)"
+            )
+        rows.append(
+            ZooRow(
+                path=path,
+                algo=values["algo"],
+                snr_db=snr_db,
+                steps_max=steps_max,
+                context=context,
+                seed=seed,
+                kind=values["kind"],
+                recipe=values["recipe"],
+            )
+        )
+    absent = [r for r in (recipes or ()) if r not in seen_recipes]
+    if absent:
+        there = ", ".join(sorted(seen_recipes)) or "none"
+        raise ValueError(
+            f"zoo index {str(index)!r} has no row of recipe {', '.join(absent)} (it has: {there})"
+        )
+    return rows
 
 
 def sweep(
@@ -85,8 +290,78 @@ def results_csv(results: Sequence[EvalResult], fields: Sequence[str] = CSV_FIELD
     return buf.getvalue()
 
 
+def points_csv(points: Sequence[CurvePoint], fields: Sequence[str] = CURVES_CSV_FIELDS) -> str:
+    """CSV text of a figure's rows (``fig1.csv``, ``fig2.csv``).
+
+    :param points: the rows.
+    :param fields: the columns (:data:`CURVES_CSV_FIELDS` by default; the game's parameters may be
+        named too).
+    """
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(fields)
+    for point in points:
+        d = point.to_dict()
+        writer.writerow([d[f] for f in fields])
+    return buf.getvalue()
+
+
+def _floor(points: Sequence[CurvePoint]) -> float:
+    """The lowest value drawn: the lower Wilson bound of a point with failures, else its upper bound."""
+    values = [p.result.ci95[0] if p.result.failures else p.result.ci95[1] for p in points]
+    return min([1.0, *values])
+
+
+def _plot_heuristic(ax: Any, rows: Sequence[CurvePoint], xkey: str, label: str) -> None:
+    x = np.array([getattr(r.result, xkey) for r in rows], dtype=float)
+    p = np.array([r.result.p_fail for r in rows])
+    lo = np.array([r.result.ci95[0] for r in rows])
+    hi = np.array([r.result.ci95[1] for r in rows])
+    pos = p > 0
+    (line,) = ax.plot(x[pos], p[pos], "o-", label=label, ms=4)
+    ax.errorbar(
+        x[pos],
+        p[pos],
+        yerr=[p[pos] - lo[pos], hi[pos] - p[pos]],
+        fmt="none",
+        ecolor=line.get_color(),
+        capsize=2,
+    )
+    if (~pos).any():
+        ax.plot(x[~pos], hi[~pos], "v", color=line.get_color(), ms=6, label=None if pos.any() else label)
+
+
+def _plot_learned(ax: Any, rows: Sequence[CurvePoint], xkey: str, label: str, bottom: float) -> None:
+    """Median over the training seeds at each point (``v`` at the median upper bound where the median
+    is 0), with the min–max band over the seeds where there are several (clipped at the axis)."""
+    xs = sorted({float(getattr(r.result, xkey)) for r in rows})
+    med, band_lo, band_hi, zero, counts = [], [], [], [], []
+    for at_x in xs:
+        at = [r.result for r in rows if float(getattr(r.result, xkey)) == at_x]
+        counts.append(len(at))
+        p = np.array([r.p_fail for r in at])
+        m = float(np.median(p))
+        zero.append(m == 0)
+        med.append(m if m > 0 else float(np.median([r.ci95[1] for r in at])))
+        band_lo.append(max(float(p.min()), bottom))
+        band_hi.append(max(float(p.max()), bottom))
+    x, y, z = np.array(xs), np.array(med), np.array(zero)
+    n_max = max(counts)
+    many = n_max > 1
+    upto = "" if min(counts) == n_max else "up to "
+    text = f"{label} (median of {upto}{n_max} seeds, min–max)" if many else label
+    (line,) = ax.plot(x[~z], y[~z], "s-", ms=5, lw=1.6, label=text)
+    color = line.get_color()
+    if z.any():
+        ax.plot(x[z], y[z], "v", color=color, ms=7, label=None if (~z).any() else text)
+    if many:
+        ax.fill_between(x, band_lo, band_hi, color=color, alpha=0.2, lw=0)
+        if len(x) == 1:  # a band of one point: a vertical bar
+            ax.plot([x[0], x[0]], [band_lo[0], band_hi[0]], color=color, lw=4, alpha=0.3)
+
+
 def _plot(
-    results: Sequence[EvalResult],
+    points: Sequence[CurvePoint],
     xkey: str,
     xlabel: str,
     title: str,
@@ -99,31 +374,22 @@ def _plot(
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.2, 6.0))
-    floor = 1.0
-    for spec in dict.fromkeys(r.policy for r in results):
-        rows = sorted((r for r in results if r.policy == spec), key=lambda r: getattr(r, xkey))
-        x = np.array([getattr(r, xkey) for r in rows], dtype=float)
-        p = np.array([r.p_fail for r in rows])
-        lo = np.array([r.ci95[0] for r in rows])
-        hi = np.array([r.ci95[1] for r in rows])
-        pos = p > 0
-        (line,) = ax.plot(x[pos], p[pos], "o-", label=spec, ms=4)
-        ax.errorbar(
-            x[pos],
-            p[pos],
-            yerr=[p[pos] - lo[pos], hi[pos] - p[pos]],
-            fmt="none",
-            ecolor=line.get_color(),
-            capsize=2,
+    bottom = max(_floor(points) / 3.0, 1e-7)
+    for key in dict.fromkeys((p.scheme, p.recipe, p.learned) for p in points):
+        scheme, recipe, learned = key
+        rows = sorted(
+            (p for p in points if (p.scheme, p.recipe, p.learned) == key),
+            key=lambda p: getattr(p.result, xkey),
         )
-        if (~pos).any():
-            ax.plot(x[~pos], hi[~pos], "v", color=line.get_color(), ms=6)
-        floor = min(floor, float(np.min(np.where(pos, lo, hi))) if len(p) else floor)
+        if learned:
+            _plot_learned(ax, rows, xkey, f"{scheme}, {recipe} recipe", bottom)
+        else:
+            _plot_heuristic(ax, rows, xkey, scheme)
     for label, (bx, by) in bounds.items():
         keep = by > 0
         ax.plot(bx[keep], by[keep], "--", lw=1.2, label=label)
     ax.set_yscale("log")
-    ax.set_ylim(bottom=max(floor / 3.0, 1e-7), top=1.5)
+    ax.set_ylim(bottom=bottom, top=1.5)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("P(fail)")
     ax.set_title(title, fontsize=10)
@@ -164,6 +430,46 @@ def _bounds_vs_steps(
     }
 
 
+#: One evaluation to run: ``(scheme, spec, config, training seed or None, recipe)``.
+_Job = tuple[str, str, GuideScoutConfig, int | None, str]
+
+
+def figure_jobs(
+    policies: Sequence[str],
+    zoo_rows: Sequence[ZooRow],
+    snrs: Sequence[float],
+    steps_list: Sequence[int],
+    fig1_steps: int,
+    fig2_snr: float,
+    base: GuideScoutConfig,
+) -> tuple[list[_Job], list[_Job]]:
+    """What each figure evaluates: every heuristic at every point, then each zoo row at the point it
+    names if that point is on the figure (Fig. 1: its SNR on the grid and ``steps_max == fig1_steps``;
+    Fig. 2: ``snr_db == fig2_snr`` and its ``steps_max`` in the list), in the row's context setting.
+
+    :param policies: heuristic (or any) specs, drawn at every point.
+    :param zoo_rows: learned rows (:func:`read_zoo_index`).
+    :param snrs: Fig. 1's SNR grid (dB).
+    :param steps_list: Fig. 2's steps_max values.
+    :param fig1_steps: Fig. 1's steps_max.
+    :param fig2_snr: Fig. 2's SNR (dB).
+    :param base: the game's other parameters.
+    """
+    fig1_cfgs = [base.replace(snr_db=s, steps_max=fig1_steps) for s in snrs]
+    fig2_cfgs = [base.replace(snr_db=fig2_snr, steps_max=n) for n in steps_list]
+    fig1: list[_Job] = [(spec, spec, cfg, None, "") for spec in policies for cfg in fig1_cfgs]
+    fig2: list[_Job] = [(spec, spec, cfg, None, "") for spec in policies for cfg in fig2_cfgs]
+    for row in zoo_rows:
+        on_grid = [s for s in snrs if abs(s - row.snr_db) <= _SNR_TOL]
+        if on_grid and row.steps_max == fig1_steps:
+            cfg = base.replace(snr_db=on_grid[0], steps_max=fig1_steps, context=row.context)
+            fig1.append((row.scheme, row.path, cfg, row.seed, row.recipe))
+        if abs(row.snr_db - fig2_snr) <= _SNR_TOL and row.steps_max in steps_list:
+            cfg = base.replace(snr_db=fig2_snr, steps_max=row.steps_max, context=row.context)
+            fig2.append((row.scheme, row.path, cfg, row.seed, row.recipe))
+    return fig1, fig2
+
+
 def make_curves(
     out_dir: str | Path,
     policies: Sequence[str] = ("hc-mmse", "hc-2phase"),
@@ -176,14 +482,20 @@ def make_curves(
     base: GuideScoutConfig | None = None,
     workers: int = 1,
     progress: bool = False,
-    on_result: Callable[[EvalResult], None] | None = None,
+    on_result: Callable[[CurvePoint], None] | None = None,
+    zoo: str | Path | None = None,
+    zoo_recipes: Sequence[str] = DEFAULT_ZOO_RECIPES,
 ) -> dict[str, Path]:
     """Compute Fig. 1 and Fig. 2 and write ``fig1.csv``, ``fig1.png``, ``fig2.csv``, ``fig2.png``.
 
+    The zoo index is read and every spec built once before any evaluation (a bad index, spec or
+    checkpoint fails at once, and nothing is written); a point shared by both figures (Fig. 1's
+    ``fig2_snr`` at ``fig1_steps``) is evaluated once and its row written in both.
+
     :param out_dir: output folder.
-    :param policies: policy specs to draw.
+    :param policies: policy specs drawn at every point (the heuristics).
     :param episodes: episodes per point.
-    :param seed: seed shared by all points.
+    :param seed: seed of the episodes, shared by all points and schemes.
     :param snrs: Fig. 1 SNR grid (dB).
     :param steps_list: Fig. 2 steps_max values.
     :param fig1_steps: steps_max of Fig. 1.
@@ -191,18 +503,39 @@ def make_curves(
     :param base: base game parameters (world size, k).
     :param workers: worker processes per point.
     :param progress: progress bars.
-    :param on_result: callback per point.
+    :param on_result: callback per evaluation.
+    :param zoo: a zoo index (:func:`read_zoo_index`) whose rows are drawn at the points they name.
+    :param zoo_recipes: the index's recipes drawn.
     """
+    from effcomm.policies import make_policy
+
     out = Path(out_dir)
     base = base or GuideScoutConfig()
+    zoo_rows = read_zoo_index(zoo, zoo_recipes) if zoo is not None else []
+    fig1_jobs, fig2_jobs = figure_jobs(policies, zoo_rows, snrs, steps_list, fig1_steps, fig2_snr, base)
+    for spec in dict.fromkeys(job[1] for job in (*fig1_jobs, *fig2_jobs)):
+        make_policy(spec)  # validates every spec (and checkpoint) before any work
+    done: dict[tuple[str, GuideScoutConfig], EvalResult] = {}
+
+    def run(jobs: Sequence[_Job]) -> list[CurvePoint]:
+        points = []
+        for scheme, spec, cfg, train_seed, recipe in jobs:
+            result = done.get((spec, cfg))
+            fresh = result is None
+            if result is None:
+                result = failure_probability(spec, cfg, episodes, seed, workers=workers, progress=progress)
+                done[(spec, cfg)] = result
+            point = CurvePoint(scheme, spec, result, train_seed, recipe)
+            points.append(point)
+            if fresh and on_result is not None:
+                on_result(point)
+        return points
+
     n_messages = (base.height + 1) * (base.width + 1)
-    fig1_cfgs = [base.replace(snr_db=s, steps_max=fig1_steps) for s in snrs]
-    fig2_cfgs = [base.replace(snr_db=fig2_snr, steps_max=n) for n in steps_list]
-    fig1 = sweep(policies, fig1_cfgs, episodes, seed, workers, progress, on_result)
-    fig2 = sweep(policies, fig2_cfgs, episodes, seed, workers, progress, on_result)
+    fig1, fig2 = run(fig1_jobs), run(fig2_jobs)
     paths = {
-        "fig1_csv": atomic_write_text(out / "fig1.csv", results_csv(fig1)),
-        "fig2_csv": atomic_write_text(out / "fig2.csv", results_csv(fig2)),
+        "fig1_csv": atomic_write_text(out / "fig1.csv", points_csv(fig1)),
+        "fig2_csv": atomic_write_text(out / "fig2.csv", points_csv(fig2)),
     }
     snr_axis = np.linspace(min(snrs), max(snrs), 61)
     _plot(

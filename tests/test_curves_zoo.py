@@ -1,0 +1,248 @@
+"""``effcomm curves --zoo``: learned rows of a zoo index on Figs. 1–2 (issue 10, item 3).
+
+No learned checkpoint is small enough to commit, so the "checkpoints" here are ``*.toy`` files read by a
+loader this module registers (:func:`effcomm.policies.register_loader`, the registry any learner plugs
+into): a file holds the heuristic spec it plays. The world is 32×32 with k = 4 and a few hundred episodes,
+so every evaluation takes milliseconds.
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+import pytest
+
+from effcomm import policies
+from effcomm.cli import main
+from effcomm.curves import CURVES_CSV_FIELDS, make_curves, read_zoo_index
+from effcomm.envs.config import GuideScoutConfig
+from effcomm.evaluation import failure_probability
+from effcomm.policies import BatchedPolicy, make_policy, register_loader
+
+BASE = GuideScoutConfig(height=32, width=32, k=4.0)
+EPISODES = 300
+SEED = 3
+SNRS = (-6.0, -3.0, 0.0)
+FIG1_STEPS = 10
+STEPS = (10, 12)
+HEADER = "path,algo,snr_db,steps_max,context,seed,kind,recipe"
+
+
+def _load_toy(spec: str) -> BatchedPolicy:
+    """A ``.toy`` file's policy: the heuristic spec it holds."""
+    path = Path(spec)
+    if not path.is_file():
+        raise ValueError(f"toy checkpoint {spec!r} not found")
+    return make_policy(path.read_text(encoding="utf-8").strip())
+
+
+@pytest.fixture
+def toy_loader(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Registers the ``*.toy`` loader for one test (the registries are restored afterwards)."""
+    policies.loader_names()  # read the entry points first, so the copy below holds them
+    monkeypatch.setattr(policies, "_LOADERS", dict(policies._LOADERS))
+    register_loader("toy", lambda spec: spec.endswith(".toy"), _load_toy, "toy *.toy")
+
+
+def _write_models(folder: Path) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "a.toy").write_text("hc-2phase\n", encoding="utf-8")
+    (folder / "b.toy").write_text("hc-mmse\n", encoding="utf-8")
+    (folder / "c.toy").write_text("hc-2phase:power=clip\n", encoding="utf-8")
+
+
+def _index(tmp_path: Path) -> Path:
+    """A zoo index in ``tmp_path/runs/zoo`` whose paths are relative to ``tmp_path`` (as the project's
+    are relative to its root)."""
+    _write_models(tmp_path / "models")
+    rows = [
+        "models/a.toy,rmaddpg,-3,10,true,0,final,default",  # Fig. 1
+        "models/b.toy,rmaddpg,-3,10,true,1,final,default",  # Fig. 1, a second seed at the same point
+        "models/a.toy,rmaddpg,0,10,true,0,final,default",  # Fig. 1 and Fig. 2 (0 dB, 10 steps)
+        "models/c.toy,rmaddpg,0,12,false,2,final,default",  # Fig. 2 only, no context
+        "models/a.toy,rmaddpg,-4,10,true,0,final,default",  # -4 dB: not on Fig. 1's grid
+        "models/a.toy,rmaddpg,0,11,true,0,final,default",  # 11 steps: on neither figure
+        "models/a.toy,rmaddpg,-3,10,true,5,selected,paper",  # another recipe
+    ]
+    index = tmp_path / "runs" / "zoo" / "index.csv"
+    index.parent.mkdir(parents=True)
+    index.write_text("\n".join([HEADER, *rows]) + "\n", encoding="utf-8")
+    return index
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _curves(tmp_path: Path, index: Path, **kwargs: object) -> Path:
+    out = tmp_path / "out"
+    make_curves(
+        out,
+        policies=["hc-mmse", "hc-2phase"],
+        episodes=EPISODES,
+        seed=SEED,
+        snrs=SNRS,
+        steps_list=STEPS,
+        fig1_steps=FIG1_STEPS,
+        fig2_snr=0.0,
+        base=BASE,
+        zoo=index,
+        **kwargs,  # type: ignore[arg-type]
+    )
+    return out
+
+
+@pytest.mark.usefixtures("toy_loader")
+def test_learned_rows_are_evaluated_at_the_points_they_name(tmp_path: Path) -> None:
+    index = _index(tmp_path)
+    out = _curves(tmp_path, index)
+    models = tmp_path / "models"
+    fig1, fig2 = _rows(out / "fig1.csv"), _rows(out / "fig2.csv")
+    assert list(fig1[0]) == list(CURVES_CSV_FIELDS)
+    heur1 = [(r["policy"], r["spec"], r["seed"], float(r["snr_db"])) for r in fig1 if r["recipe"] == ""]
+    assert heur1 == [(p, p, "", s) for p in ("hc-mmse", "hc-2phase") for s in SNRS]
+    learned1 = [
+        (r["policy"], Path(r["spec"]).name, r["seed"], float(r["snr_db"]), int(r["steps_max"]), r["context"])
+        for r in fig1
+        if r["recipe"]
+    ]
+    assert learned1 == [
+        ("rmaddpg", "a.toy", "0", -3.0, 10, "True"),
+        ("rmaddpg", "b.toy", "1", -3.0, 10, "True"),
+        ("rmaddpg", "a.toy", "0", 0.0, 10, "True"),
+    ]
+    learned2 = [
+        (r["policy"], Path(r["spec"]).name, r["seed"], float(r["snr_db"]), int(r["steps_max"]), r["context"])
+        for r in fig2
+        if r["recipe"]
+    ]
+    assert learned2 == [
+        ("rmaddpg", "a.toy", "0", 0.0, 10, "True"),
+        ("rmaddpg-nocontext", "c.toy", "2", 0.0, 12, "False"),
+    ]
+    assert {r["recipe"] for r in fig1 + fig2 if r["recipe"]} == {"default"}
+    assert all(r["eval_seed"] == str(SEED) and r["episodes"] == str(EPISODES) for r in fig1 + fig2)
+    # the rows are the evaluator's: same spec, config (the row's context), episodes and seed
+    for row in [r for r in fig1 + fig2 if r["recipe"]]:
+        cfg = BASE.replace(
+            snr_db=float(row["snr_db"]), steps_max=int(row["steps_max"]), context=row["context"] == "True"
+        )
+        assert Path(row["spec"]).parent == models
+        ref = failure_probability(row["spec"], cfg, EPISODES, SEED)
+        assert int(row["failures"]) == ref.failures and float(row["p_fail"]) == ref.p_fail
+        assert float(row["mean_steps"]) == ref.mean_steps
+    for name in ("fig1.png", "fig2.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.usefixtures("toy_loader")
+def test_other_recipes_are_chosen_by_name(tmp_path: Path) -> None:
+    index = _index(tmp_path)
+    out = _curves(tmp_path, index, zoo_recipes=["paper"])
+    learned = [
+        (r["policy"], r["seed"], r["recipe"], r["snr_db"]) for r in _rows(out / "fig1.csv") if r["recipe"]
+    ]
+    assert learned == [("rmaddpg", "5", "paper", "-3.0")]
+    assert not [r for r in _rows(out / "fig2.csv") if r["recipe"]]
+    assert len(read_zoo_index(index, None)) == 7
+
+
+@pytest.mark.usefixtures("toy_loader")
+def test_paths_resolve_from_the_current_directory_first(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    index = _index(tmp_path)
+    elsewhere = tmp_path / "elsewhere"
+    _write_models(elsewhere / "models")
+    monkeypatch.chdir(elsewhere)
+    assert {r.path for r in read_zoo_index(index)} == {"models/a.toy", "models/b.toy", "models/c.toy"}
+    monkeypatch.chdir(tmp_path / "runs")
+    assert {Path(r.path).parent for r in read_zoo_index(index)} == {tmp_path / "models"}
+
+
+def _cli(tmp_path: Path, index: Path, *extra: str) -> list[str]:
+    return [
+        "curves",
+        "--out",
+        str(tmp_path / "out"),
+        "--policies",
+        "hc-2phase",
+        "--zoo",
+        str(index),
+        "--episodes",
+        "64",
+        "--snr-min",
+        "-3",
+        "--snr-max",
+        "0",
+        "--snr-step",
+        "3",
+        "--steps",
+        "10",
+        "--workers",
+        "1",
+        "--no-progress",
+        *extra,
+    ]
+
+
+@pytest.mark.usefixtures("toy_loader")
+def test_cli_draws_the_zoo(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The CLI's world and Fig. 1 length are the paper's (45 steps); 64 episodes a point."""
+    _write_models(tmp_path / "models")
+    index = tmp_path / "index.csv"
+    rows = [
+        "models/a.toy,rmaddpg,-3,45,true,0,final,default",
+        "models/b.toy,rmaddpg,-3,45,true,1,final,default",
+        "models/a.toy,rmaddpg,0,45,true,0,final,default",  # on both figures
+        "models/c.toy,rmaddpg,-2,45,true,2,final,default",  # off the grid
+    ]
+    index.write_text("\n".join([HEADER, *rows]) + "\n", encoding="utf-8")
+    assert main(_cli(tmp_path, index, "--steps", "45")) == 0
+    fig1, fig2 = _rows(tmp_path / "out" / "fig1.csv"), _rows(tmp_path / "out" / "fig2.csv")
+    assert [(r["policy"], r["seed"], r["snr_db"]) for r in fig1 if r["recipe"]] == [
+        ("rmaddpg", "0", "-3.0"),
+        ("rmaddpg", "1", "-3.0"),
+        ("rmaddpg", "0", "0.0"),
+    ]
+    assert [(r["policy"], r["seed"], r["steps_max"]) for r in fig2 if r["recipe"]] == [("rmaddpg", "0", "45")]
+    assert fig2[-1]["failures"] == fig1[-1]["failures"]
+    log = capsys.readouterr().err.splitlines()
+    assert sum('"policy": "rmaddpg"' in line for line in log) == 3  # the shared point is evaluated once
+    assert sum('"policy": "hc-2phase"' in line for line in log) == 2
+
+
+def _bad_indexes(tmp_path: Path) -> list[tuple[Path, str]]:
+    _write_models(tmp_path / "models")
+    missing_row = tmp_path / "missing_row.csv"
+    missing_row.write_text(f"{HEADER}\nmodels/nope.toy,rmaddpg,0,10,true,0,final,default\n", encoding="utf-8")
+    columns = tmp_path / "columns.csv"
+    columns.write_text("model,snr\nmodels/a.toy,0\n", encoding="utf-8")
+    bad_value = tmp_path / "bad_value.csv"
+    bad_value.write_text(f"{HEADER}\nmodels/a.toy,rmaddpg,0,10,maybe,0,final,default\n", encoding="utf-8")
+    recipe = tmp_path / "recipe.csv"
+    recipe.write_text(f"{HEADER}\nmodels/a.toy,rmaddpg,0,10,true,0,final,paper\n", encoding="utf-8")
+    return [
+        (tmp_path / "no_such_index.csv", "not found"),
+        (missing_row, "nope.toy"),
+        (columns, "lack path"),
+        (bad_value, "maybe"),
+        (recipe, "no row of recipe default"),
+    ]
+
+
+@pytest.mark.usefixtures("toy_loader")
+def test_bad_index_is_one_line_exit_2_and_nothing_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for index, words in _bad_indexes(tmp_path):
+        with pytest.raises(SystemExit) as exc:
+            sys.exit(main(_cli(tmp_path, index)))
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert err.startswith("effcomm: error: ") and err.count("\n") == 1, err
+        assert words in err and "Traceback" not in err, err
+        assert not (tmp_path / "out").exists()
