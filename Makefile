@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test curves lint bench clean
+.PHONY: venv test curves curves-quick lint bench clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -18,8 +18,15 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
+# Figs. 1-2: HC (MMSE), HC (2 Phase), HC (Search) and the zoo index's default-recipe learned models (at the
+# points they were trained for), 10^6 episodes a point; curves-quick: 10^5 episodes, in results/curves-quick.
+CURVES_ARGS := --policies hc-mmse hc-2phase hc-search --zoo runs/zoo/index.csv
+
 curves: $(STAMP)
-	$(BIN)/effcomm curves --out results/curves
+	$(BIN)/effcomm curves --out results/curves $(CURVES_ARGS)
+
+curves-quick: $(STAMP)
+	$(BIN)/effcomm curves --out results/curves-quick $(CURVES_ARGS) --episodes 100000
 
 # Lint and type checks (CI runs them after the tests, .ci/run); both run even if the first fails.
 lint: $(STAMP)

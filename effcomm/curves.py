@@ -318,7 +318,7 @@ def _plot_heuristic(ax: Any, rows: Sequence[CurvePoint], xkey: str, label: str) 
     lo = np.array([r.result.ci95[0] for r in rows])
     hi = np.array([r.result.ci95[1] for r in rows])
     pos = p > 0
-    (line,) = ax.plot(x[pos], p[pos], "o-", label=label, ms=4)
+    (line,) = ax.plot(x[pos], p[pos], "o-", label=label if pos.any() else None, ms=4)
     ax.errorbar(
         x[pos],
         p[pos],
@@ -350,7 +350,7 @@ def _plot_learned(ax: Any, rows: Sequence[CurvePoint], xkey: str, label: str, bo
     many = n_max > 1
     upto = "" if min(counts) == n_max else "up to "
     text = f"{label} (median of {upto}{n_max} seeds, min–max)" if many else label
-    (line,) = ax.plot(x[~z], y[~z], "s-", ms=5, lw=1.6, label=text)
+    (line,) = ax.plot(x[~z], y[~z], "s-", ms=5, lw=1.6, label=text if (~z).any() else None)
     color = line.get_color()
     if z.any():
         ax.plot(x[z], y[z], "v", color=color, ms=7, label=None if (~z).any() else text)

@@ -36,6 +36,8 @@ README = ROOT / "README.md"
 #: Commands not run, by prefix (after environment assignments), with the reason.
 SKIP: dict[str, str] = {
     "make curves": "the full job (10⁶ episodes a point, 10–20 minutes); `effcomm curves` runs here, tiny",
+    "make curves-quick": "the full job's figures from 10⁵ episodes a point (minutes); `effcomm curves` runs "
+    "here, tiny",
     "make test": "runs this test suite itself",
     "effcomm train": "trains R-MADDPG for minutes to hours; tests/test_train_cli.py runs it at tiny size",
     "effcomm sweep train": "trains one R-MADDPG run per point; tests/test_sweep.py runs it at tiny size",
