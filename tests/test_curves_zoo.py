@@ -30,8 +30,13 @@ STEPS = (10, 12)
 HEADER = "path,algo,snr_db,steps_max,context,seed,kind,recipe"
 
 
+#: The ``.toy`` files loaded, in order (cleared by :func:`toy_loader`).
+LOADS: list[str] = []
+
+
 def _load_toy(spec: str) -> BatchedPolicy:
     """A ``.toy`` file's policy: the heuristic spec it holds."""
+    LOADS.append(Path(spec).name)
     path = Path(spec)
     if not path.is_file():
         raise ValueError(f"toy checkpoint {spec!r} not found")
@@ -44,6 +49,7 @@ def toy_loader(monkeypatch: pytest.MonkeyPatch) -> None:
     policies.loader_names()  # read the entry points first, so the copy below holds them
     monkeypatch.setattr(policies, "_LOADERS", dict(policies._LOADERS))
     register_loader("toy", lambda spec: spec.endswith(".toy"), _load_toy, "toy *.toy")
+    LOADS.clear()
 
 
 def _write_models(folder: Path) -> None:
@@ -51,6 +57,8 @@ def _write_models(folder: Path) -> None:
     (folder / "a.toy").write_text("hc-2phase\n", encoding="utf-8")
     (folder / "b.toy").write_text("hc-mmse\n", encoding="utf-8")
     (folder / "c.toy").write_text("hc-2phase:power=clip\n", encoding="utf-8")
+    for name in ("off.toy", "paper.toy"):
+        (folder / name).write_text("hc-mmse\n", encoding="utf-8")
 
 
 def _index(tmp_path: Path) -> Path:
@@ -62,9 +70,9 @@ def _index(tmp_path: Path) -> Path:
         "models/b.toy,rmaddpg,-3,10,true,1,final,default",  # Fig. 1, a second seed at the same point
         "models/a.toy,rmaddpg,0,10,true,0,final,default",  # Fig. 1 and Fig. 2 (0 dB, 10 steps)
         "models/c.toy,rmaddpg,0,12,false,2,final,default",  # Fig. 2 only, no context
-        "models/a.toy,rmaddpg,-4,10,true,0,final,default",  # -4 dB: not on Fig. 1's grid
-        "models/a.toy,rmaddpg,0,11,true,0,final,default",  # 11 steps: on neither figure
-        "models/a.toy,rmaddpg,-3,10,true,5,selected,paper",  # another recipe
+        "models/off.toy,rmaddpg,-4,10,true,0,final,default",  # -4 dB: not on Fig. 1's grid
+        "models/off.toy,rmaddpg,0,11,true,0,final,default",  # 11 steps: on neither figure
+        "models/paper.toy,rmaddpg,-3,10,true,5,selected,paper",  # another recipe
     ]
     index = tmp_path / "runs" / "zoo" / "index.csv"
     index.parent.mkdir(parents=True)
@@ -99,6 +107,7 @@ def _curves(tmp_path: Path, index: Path, **kwargs: object) -> Path:
 def test_learned_rows_are_evaluated_at_the_points_they_name(tmp_path: Path) -> None:
     index = _index(tmp_path)
     out = _curves(tmp_path, index)
+    assert set(LOADS) == {"a.toy", "b.toy", "c.toy"}  # the rows off the figures or of another recipe: never
     models = tmp_path / "models"
     fig1, fig2 = _rows(out / "fig1.csv"), _rows(out / "fig2.csv")
     assert list(fig1[0]) == list(CURVES_CSV_FIELDS)
@@ -146,6 +155,7 @@ def test_other_recipes_are_chosen_by_name(tmp_path: Path) -> None:
         (r["policy"], r["seed"], r["recipe"], r["snr_db"]) for r in _rows(out / "fig1.csv") if r["recipe"]
     ]
     assert learned == [("rmaddpg", "5", "paper", "-3.0")]
+    assert set(LOADS) == {"paper.toy"}
     assert not [r for r in _rows(out / "fig2.csv") if r["recipe"]]
     assert len(read_zoo_index(index, None)) == 7
 
@@ -158,7 +168,7 @@ def test_paths_resolve_from_the_current_directory_first(
     elsewhere = tmp_path / "elsewhere"
     _write_models(elsewhere / "models")
     monkeypatch.chdir(elsewhere)
-    assert {r.path for r in read_zoo_index(index)} == {"models/a.toy", "models/b.toy", "models/c.toy"}
+    assert {r.path for r in read_zoo_index(index)} == {f"models/{n}.toy" for n in ("a", "b", "c", "off")}
     monkeypatch.chdir(tmp_path / "runs")
     assert {Path(r.path).parent for r in read_zoo_index(index)} == {tmp_path / "models"}
 
@@ -246,3 +256,11 @@ def test_bad_index_is_one_line_exit_2_and_nothing_written(
         assert err.startswith("effcomm: error: ") and err.count("\n") == 1, err
         assert words in err and "Traceback" not in err, err
         assert not (tmp_path / "out").exists()
+
+
+def test_a_recipe_without_an_index_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["curves", "--out", str(tmp_path / "out"), "--zoo-recipe", "paper", "--no-progress"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err == "effcomm: error: --zoo-recipe needs --zoo INDEX.csv\n"
+    assert not (tmp_path / "out").exists()
