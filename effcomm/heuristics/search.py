@@ -133,7 +133,9 @@ class SearchOptions(HCOptions):
         :mod:`effcomm.heuristics.search_numpy`. Both give the same outcomes, episode for episode.
     :param reference: phase-1 messages ``d·(g − q)`` referenced to the scout's estimate ``q``, which
         its moves make observable, with the gain from the precision the guide has sent
-        (:mod:`effcomm.heuristics.search_phase1`).
+        (:mod:`effcomm.heuristics.search_phase1`). Off by default: with ``xi_phase1`` and
+        ``gain_scale=2`` on it is no better at −5 dB and worse at −2.5 dB (docs/search.md, measured on
+        seed 1, not the figures' seed 0).
     :param gain_scale: factor on the phase-1 nominal gain (> 0; HC's with ``reference=false``).
     :param xi_phase1: the phase-1 belief takes in every ξ = 0 (moment-matched Gaussian).
 
@@ -146,7 +148,7 @@ class SearchOptions(HCOptions):
     xi_split: bool = True
     split_below: float = 0.3
     backend: Backend = "numba"
-    reference: bool = True
+    reference: bool = False
     gain_scale: float = 2.0
     xi_phase1: bool = True
 
@@ -191,7 +193,7 @@ class HeuristicSearch(HeuristicTwoPhase):
     Memory beyond HC's: per episode, whether it is in the grid-posterior phase (``win``) and two
     diagnostics; the phase-2 store (:class:`~effcomm.heuristics.search_store.SearchStore`, ``store``).
 
-    :param options: the scheme's options (default: all ideas on, compiled backend).
+    :param options: the scheme's options (default: :class:`SearchOptions`' defaults, compiled backend).
     """
 
     name = "hc-search"
