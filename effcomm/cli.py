@@ -159,7 +159,7 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
 
     _add_sweep_parser(sub)
 
-    p = sub.add_parser("train", help="train R-MADDPG (writes runs/rmaddpg/<EnvId>_<N>/)")
+    p = sub.add_parser("train", help="train R-MADDPG or RecurrentPPO (--algo), into runs/<algo>/<EnvId>_<N>/")
     if with_train:
         try:
             from agents.train import add_arguments
