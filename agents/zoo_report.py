@@ -138,6 +138,8 @@ def folder_readme(run_dir: Path, comparison: dict[str, Any] | None = None) -> st
             else ""
         )
         + (", `evaluations.csv` (in-training evaluations)" if (run_dir / "evaluations.csv").exists() else "")
+        + (", `scalars.csv` (every TensorBoard scalar)" if (run_dir / "scalars.csv").exists() else "")
+        + (", `tb_1/` (TensorBoard events)" if (run_dir / "tb_1").is_dir() else "")
         + ".",
         "",
     ]

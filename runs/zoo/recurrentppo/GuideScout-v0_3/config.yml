@@ -1,0 +1,78 @@
+algo: recurrentppo
+env_id: effcomm/GuideScout-v0
+env:
+  height: 512
+  width: 512
+  k: 32.0
+  steps_max: 45
+  snr_db: 0.0
+  reward_distance: after
+  context: true
+  snr_db_range: null
+  observe_snr: false
+seed: 2
+hyperparams:
+  n_timesteps: 12000000
+  n_envs: 128
+  normalize_reward: true
+  n_steps: 90
+  batch_size: 2880
+  n_epochs: 5
+  learning_rate: 0.0003
+  gamma: 0.995
+  gae_lambda: 0.95
+  clip_range: 0.2
+  clip_range_vf: null
+  normalize_advantage: true
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: null
+  policy_kwargs:
+    role_lstm_size: 64
+    net_arch:
+      pi:
+      - 64
+      vf:
+      - 64
+    log_std_init: -1.0
+  eval_freq: 576000
+  eval_episodes: 20000
+  checkpoint_freq: 2880000
+  final_eval_episodes: 100000
+face: agents.recurrentppo.env.TurnTakingVecEnv (a timestep is one turn; a game step
+  is two)
+train_stream_seed: 1000002
+eval_stream_seed: 2000002
+heldout_stream_seed: 3000002
+command: python -m agents.train --algo recurrentppo --seed 2 --snr-db 0 --steps-max
+  45 --run-dir runs/zoo/recurrentppo/GuideScout-v0_3 --threads 1
+threads: 1
+device: cpu
+commit: 665c8f50696fff1caae0c37b7d9b1f922317201d
+dirty: false
+dirty_files: []
+versions:
+  python: 3.11.7
+  torch: 2.13.0+cpu
+  stable_baselines3: 2.9.2
+  sb3_contrib: 2.9.2
+  numpy: 2.4.6
+started: '2026-12-16T18:54:23Z'
+finished: '2026-12-16T21:18:56Z'
+wall_seconds: 8673.2
+timesteps_done: 12003840
+timesteps_per_second: 1384.0
+cpu_seconds: 4986.1
+timesteps_per_cpu_second: 2407.5
+updates_done: 5210
+episodes_started: 144297
+best: 0.50355
+final_eval:
+  episodes: 100000
+  failures: 57612
+  p_fail: 0.57612
+  ci95:
+  - 0.5730542812980132
+  - 0.5791798706897272
+  seconds: 38.964888211998186
