@@ -55,19 +55,7 @@ CSV_FIELDS = (
 #: checkpoint evaluated, ``seed`` a learned model's training seed and ``recipe`` its training recipe
 #: (both empty for a heuristic).
 CURVES_CSV_FIELDS = (
-    "policy",
-    "snr_db",
-    "steps_max",
-    "episodes",
-    "eval_seed",
-    "failures",
-    "p_fail",
-    "ci95_lo",
-    "ci95_hi",
-    "mean_steps",
-    "mean_power",
-    "max_power",
-    "seconds",
+    *("eval_seed" if field == "seed" else field for field in CSV_FIELDS),
     "spec",
     "seed",
     "recipe",
