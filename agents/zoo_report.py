@@ -34,6 +34,27 @@ def index_rows(path: Path = INDEX) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
+def saved_result(model: Path, stream: int, episodes: int, config: Any) -> dict[str, Any] | None:
+    """The final model's ``final_eval.json`` if it holds this very evaluation (same stream, episodes and
+    point: SNR, steps_max, context), else None. A row that uses the model at another point than the one it
+    was trained for is evaluated afresh.
+
+    :param model: the checkpoint. :param stream: episode stream. :param episodes: episode count.
+    :param config: the row's :class:`~effcomm.envs.config.GuideScoutConfig`.
+    """
+    saved = model.parent / "final_eval.json"
+    if model.name != "final_model.zip" or not saved.is_file():
+        return None
+    data: dict[str, Any] = json.loads(saved.read_text())
+    point = data.get("config") or {}
+    same_point = (
+        float(point.get("snr_db", float("nan"))) == float(config.snr_db)
+        and int(point.get("steps_max", -1)) == int(config.steps_max)
+        and bool(point.get("context")) == bool(config.context)
+    )
+    return data if same_point and data["seed"] == stream and data["episodes"] == episodes else None
+
+
 def compare(row: dict[str, str], episodes: int, offset: int, recompute: bool, workers: int) -> dict[str, Any]:
     """One model against HC (2 Phase) on the held-out episodes of its row.
 
@@ -48,12 +69,7 @@ def compare(row: dict[str, str], episodes: int, offset: int, recompute: bool, wo
         snr_db=float(row["snr_db"]), steps_max=int(row["steps_max"]), context=row["context"] == "true"
     )
     stream = int(row["seed"]) + offset
-    saved = model.parent / "final_eval.json"
-    mine: dict[str, Any] | None = None
-    if not recompute and model.name == "final_model.zip" and saved.is_file():
-        data = json.loads(saved.read_text())
-        if data["seed"] == stream and data["episodes"] == episodes:
-            mine = data
+    mine = None if recompute else saved_result(model, stream, episodes, config)
     if mine is None:
         mine = failure_probability(str(model), config, episodes, stream, workers=workers).to_dict()
     hc = failure_probability("hc-2phase", config, episodes, stream, workers=workers).to_dict()
@@ -80,15 +96,15 @@ def compare(row: dict[str, str], episodes: int, offset: int, recompute: bool, wo
 def markdown(results: list[dict[str, Any]]) -> str:
     """The results as a Markdown table. :param results: outputs of :func:`compare`."""
     lines = [
-        "| model | recipe | kind | seed | held-out stream | P_fail (failures) | 95 % CI | HC (2 Phase) "
-        "| beats HC |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| model | recipe | kind | seed | SNR (dB) | steps_max | held-out stream | P_fail (failures) "
+        "| 95 % CI | HC (2 Phase) | beats HC |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         lo, hi = r["ci95"]
         lines.append(
-            f"| `{r['path']}` | {r.get('recipe', '')} | {r['kind']} | {r['seed']} | "
-            f"{r['stream']} ({r['episodes']:,} ep.) | "
+            f"| `{r['path']}` | {r.get('recipe', '')} | {r['kind']} | {r['seed']} | {r['snr_db']:g} | "
+            f"{r['steps_max']} | {r['stream']} ({r['episodes']:,} ep.) | "
             f"{r['p_fail']:.2e} ({r['failures']}) | [{lo:.2e}, {hi:.2e}] | "
             f"{r['hc_2phase_p_fail']:.2e} ({r['hc_2phase_failures']}) | "
             f"{'yes' if r['beats_hc_2phase'] else 'no'} |"
@@ -96,20 +112,22 @@ def markdown(results: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def folder_readme(run_dir: Path, comparison: dict[str, Any] | None = None) -> str:
+def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None) -> str:
     """A zoo folder's README, written from its own files (config.yml, warm_start_evaluations.csv,
-    evaluations.csv, final_eval.json) and, if given, the held-out comparison with HC (2 Phase).
+    evaluations.csv, final_eval.json) and, if given, the held-out comparisons with HC (2 Phase): one per
+    index row of the model, i.e. per point it is used at (the point it was trained for first).
 
-    :param run_dir: the run folder. :param comparison: the row's output of :func:`compare`.
+    :param run_dir: the run folder. :param comparisons: the folder's rows' outputs of :func:`compare`.
     """
     import yaml
 
+    comparisons = comparisons or []
     cfg = yaml.safe_load((run_dir / "config.yml").read_text())
     env = cfg["env"]
     rel = run_dir.resolve().relative_to(PROJECT_ROOT)
     learner = ALGO_TITLES.get(str(cfg.get("algo")), str(cfg.get("algo")))
-    has_recipe = comparison is not None and comparison.get("recipe")
-    recipe = f", recipe `{comparison['recipe']}`" if comparison is not None and has_recipe else ""
+    recipes = sorted({str(c["recipe"]) for c in comparisons if c.get("recipe")})
+    recipe = f", recipe `{recipes[0]}`" if len(recipes) == 1 else ""
     lines = [
         f"# {learner}, {cfg['env_id']} (SNR {env['snr_db']:g} dB, steps_max {env['steps_max']}, "
         f"context {str(env['context']).lower()}), seed {cfg['seed']}{recipe}",
@@ -143,22 +161,30 @@ def folder_readme(run_dir: Path, comparison: dict[str, Any] | None = None) -> st
         + ".",
         "",
     ]
-    if comparison is not None:
-        lo, hi = comparison["ci95"]
+    trained = (float(env["snr_db"]), int(env["steps_max"]))
+    comparisons = sorted(
+        comparisons, key=lambda c: ((c["snr_db"], c["steps_max"]) != trained, c["snr_db"], c["steps_max"])
+    )
+    if comparisons:
+        paths = sorted({str(c["path"]) for c in comparisons})
         lines += [
-            f"Held-out comparison (`python -m agents.zoo_report {comparison['path']}`), "
-            f"{comparison['episodes']:,} episodes of stream {comparison['stream']}:",
+            f"Held-out comparison (`python -m agents.zoo_report {' '.join(paths)}`), "
+            f"{comparisons[0]['episodes']:,} episodes of stream {comparisons[0]['stream']} at each point "
+            'it is listed at in the index (HC (2 Phase) on the same episodes; "beats" = the upper end of the '
+            "model's 95 % interval below HC's P_fail):",
             "",
-            "| scheme | failures | P_fail | 95 % CI |",
-            "|---|---|---|---|",
-            f"| this model | {comparison['failures']} | {comparison['p_fail']:.2e} | [{lo:.2e}, {hi:.2e}] |",
-            f"| HC (2 Phase), same episodes | {comparison['hc_2phase_failures']} | "
-            f"{comparison['hc_2phase_p_fail']:.2e} | |",
-            "",
-            f"Beats HC (2 Phase) significantly (upper end of the interval below HC's P_fail): "
-            f"**{'yes' if comparison['beats_hc_2phase'] else 'no'}**.",
-            "",
+            "| SNR (dB) | steps_max | failures | P_fail | 95 % CI | HC (2 Phase), same episodes | beats HC |",
+            "|---|---|---|---|---|---|---|",
         ]
+        for c in comparisons:
+            lo, hi = c["ci95"]
+            where = " (trained here)" if (c["snr_db"], c["steps_max"]) == trained else ""
+            lines.append(
+                f"| {c['snr_db']:g}{where} | {c['steps_max']} | {c['failures']} | {c['p_fail']:.2e} | "
+                f"[{lo:.2e}, {hi:.2e}] | {c['hc_2phase_p_fail']:.2e} ({c['hc_2phase_failures']}) | "
+                f"**{'yes' if c['beats_hc_2phase'] else 'no'}** |"
+            )
+        lines.append("")
     lines += [
         f"Evaluate it: `effcomm eval --policy {rel}/final_model.zip --snr-db {env['snr_db']:g} "
         f"--steps-max {env['steps_max']} --episodes 100000 --seed {cfg['heldout_stream_seed']}`.",
@@ -192,11 +218,14 @@ def main(argv: list[str] | None = None) -> int:
             result = compare(row, args.episodes, args.stream_offset, args.recompute, args.workers)
             print(json.dumps(result), flush=True)
             results.append(result)
-            if args.readmes and row["kind"] == "final":
-                from effcomm.io import atomic_write_text
+        if args.readmes:
+            from effcomm.io import atomic_write_text
 
-                folder = (PROJECT_ROOT / row["path"]).parent
-                atomic_write_text(folder / "README.md", folder_readme(folder, result))
+            finals = sorted({r["path"] for r in rows if r["kind"] == "final"})
+            for path in finals:
+                folder = (PROJECT_ROOT / path).parent
+                mine = [r for r in results if r["path"] == path]
+                atomic_write_text(folder / "README.md", folder_readme(folder, mine))
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

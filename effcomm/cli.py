@@ -15,6 +15,7 @@ from typing import NoReturn
 
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.io import atomic_write_json
+from effcomm.policies import RL_EXTRA_HINT
 
 
 class _Parser(argparse.ArgumentParser):
@@ -163,8 +164,8 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     if with_train:
         try:
             from agents.train import add_arguments
-        except ImportError as exc:  # pragma: no cover - the agents package is part of the install
-            p.set_defaults(_train_missing=str(exc))
+        except ImportError as exc:  # the learners' extra (torch, SB3) is not installed
+            p.set_defaults(_train_missing=f"{exc} (install the learners: {RL_EXTRA_HINT})")
         else:
             add_arguments(p)
     return parser
@@ -358,6 +359,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     if getattr(args, "_train_missing", None):
         raise ValueError(f"training is unavailable: {args._train_missing}")
+    try:  # the learners' extra, before any work starts
+        import stable_baselines3  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError as exc:
+        raise ValueError(f"training is unavailable: {exc} (install the learners: {RL_EXTRA_HINT})") from None
     from agents.train import run
 
     return int(run(args))

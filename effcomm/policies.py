@@ -87,6 +87,9 @@ _LOADERS: dict[str, Loader] = {}
 _BROKEN_LOADERS: dict[str, str] = {}
 _entry_points_read = False
 
+#: How to install the learners (torch, SB3: the ``rl`` extra), named by errors that need them.
+RL_EXTRA_HINT = "pip install -e '.[rl]' -c constraints.txt"
+
 
 def register_policy(name: str, factory: PolicyFactory) -> None:
     """Make ``name`` usable as ``--policy name``.
@@ -146,7 +149,8 @@ def _read_entry_points() -> None:
         try:
             ep.load()()
         except Exception as exc:  # noqa: BLE001 - a broken plug-in must not break the other policies
-            _BROKEN_LOADERS[ep.name] = f"{ep.value}: {type(exc).__name__}: {exc}".splitlines()[0]
+            why = f"{ep.value}: {type(exc).__name__}: {exc}".splitlines()[0]
+            _BROKEN_LOADERS[ep.name] = why + (f", {RL_EXTRA_HINT}" if isinstance(exc, ImportError) else "")
 
 
 def _find_loader(spec: str) -> Loader | None:

@@ -24,9 +24,11 @@ def test_index_has_the_documented_columns() -> None:
     assert header == ["path", "algo", "snr_db", "steps_max", "context", "seed", "kind", "recipe"]
     assert all(row["kind"] in ("final", "selected") and row["context"] in ("true", "false") for row in ROWS)
     assert all(row["algo"] in ("rmaddpg", "recurrentppo") and row["recipe"] for row in ROWS)
+    points = [(row["path"], float(row["snr_db"]), int(row["steps_max"])) for row in ROWS]
+    assert len(points) == len(set(points)), "one row per model and point"
 
 
-@pytest.mark.parametrize("row", ROWS, ids=[row["path"] for row in ROWS])
+@pytest.mark.parametrize("row", ROWS, ids=[f"{r['path']}@{r['snr_db']}dB,{r['steps_max']}" for r in ROWS])
 def test_every_row_loads_and_matches_its_config(row: dict[str, str]) -> None:
     path = ROOT / row["path"]
     assert path.is_file() and path.stat().st_size < 2_000_000
@@ -35,9 +37,18 @@ def test_every_row_loads_and_matches_its_config(row: dict[str, str]) -> None:
     assert (folder / "README.md").is_file() and (folder / "config.yml").is_file()
     cfg = yaml.safe_load((folder / "config.yml").read_text())
     assert cfg["algo"] == row["algo"] and int(cfg["seed"]) == int(row["seed"])
-    assert float(cfg["env"]["snr_db"]) == float(row["snr_db"])
-    assert int(cfg["env"]["steps_max"]) == int(row["steps_max"])
     assert cfg["env"]["context"] == (row["context"] == "true")
+    trained = (float(cfg["env"]["snr_db"]), int(cfg["env"]["steps_max"]))
+    if (float(row["snr_db"]), int(row["steps_max"])) != trained:
+        # a model used at another point than it was trained for: its training point has a row too, and
+        # the rows differ in the point only
+        same = {"algo", "seed", "context", "kind", "recipe"}
+        home = [
+            r
+            for r in ROWS
+            if r["path"] == row["path"] and (float(r["snr_db"]), int(r["steps_max"])) == trained
+        ]
+        assert len(home) == 1 and all(home[0][f] == row[f] for f in same), row
     kwargs = (cfg.get("hyperparams") or {}).get("policy_kwargs") or {}
     if row["algo"] == "recurrentppo":
         model = load_recurrentppo(path)
