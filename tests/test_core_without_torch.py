@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import tomllib
+from importlib.metadata import requires
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,10 +33,11 @@ def _run_blocked(code: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_core_dependencies_leave_the_learners_to_an_extra() -> None:
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    core = " ".join(project["dependencies"]).lower()
-    assert "torch" not in core and "stable-baselines3" not in core
-    assert any(dep.startswith("torch") for dep in project["optional-dependencies"]["rl"])
+    declared = requires("effcomm") or []  # the installed metadata, made from pyproject.toml
+    core = " ".join(r for r in declared if "extra ==" not in r).lower()
+    rl = [r for r in declared if 'extra == "rl"' in r]
+    assert "torch" not in core and "stable-baselines3" not in core, core
+    assert any(r.startswith("torch") for r in rl) and any(r.startswith("stable-baselines3") for r in rl), rl
     assert "torch==" in (ROOT / "constraints.txt").read_text()
 
 
