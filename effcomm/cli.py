@@ -127,6 +127,13 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
         metavar="R",
         help="the index's recipes drawn (default: default; needs --zoo)",
     )
+    p.add_argument(
+        "--zoo-algo",
+        nargs="+",
+        default=None,
+        metavar="A",
+        help="the index's learners drawn (default: rmaddpg; recurrentppo too, say; needs --zoo)",
+    )
     p.add_argument("--episodes", type=_positive_int, default=1_000_000, help="episodes per point")
     p.add_argument("--seed", type=_nonneg_int, default=0)
     p.add_argument("--snr-min", type=float, default=-10.0)
@@ -246,7 +253,7 @@ def _cmd_curves(args: argparse.Namespace) -> int:
     import numpy as np
 
     from effcomm.channel import validate_snr_db
-    from effcomm.curves import DEFAULT_ZOO_RECIPES, CurvePoint, make_curves
+    from effcomm.curves import DEFAULT_ZOO_ALGOS, DEFAULT_ZOO_RECIPES, CurvePoint, make_curves
 
     if not args.snr_step > 0:
         raise ValueError(f"--snr-step must be > 0, got {args.snr_step}")
@@ -254,8 +261,9 @@ def _cmd_curves(args: argparse.Namespace) -> int:
     if hi < lo:
         raise ValueError("--snr-max must be >= --snr-min")
     snrs = [float(x) for x in np.round(np.arange(lo, hi + 1e-9, args.snr_step), 6)]
-    if args.zoo_recipe is not None and args.zoo is None:
-        raise ValueError("--zoo-recipe needs --zoo INDEX.csv")
+    for given, flag in ((args.zoo_recipe, "--zoo-recipe"), (args.zoo_algo, "--zoo-algo")):
+        if given is not None and args.zoo is None:
+            raise ValueError(f"{flag} needs --zoo INDEX.csv")
 
     def log(point: CurvePoint) -> None:
         print(json.dumps(point.to_dict()), file=sys.stderr)  # one line per evaluation, learned ones too
@@ -272,6 +280,7 @@ def _cmd_curves(args: argparse.Namespace) -> int:
         on_result=log,
         zoo=args.zoo,
         zoo_recipes=args.zoo_recipe or DEFAULT_ZOO_RECIPES,
+        zoo_algos=args.zoo_algo or DEFAULT_ZOO_ALGOS,
     )
     print(json.dumps({k: str(v) for k, v in paths.items()}))
     return 0

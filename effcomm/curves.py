@@ -65,6 +65,9 @@ CURVES_CSV_FIELDS = (
 ZOO_FIELDS = ("path", "algo", "snr_db", "steps_max", "context", "seed", "kind", "recipe")
 #: The recipe drawn unless others are named.
 DEFAULT_ZOO_RECIPES = ("default",)
+#: The learners drawn unless others are named (the figures' learned agent is the paper's R-MADDPG; the
+#: RecurrentPPO baseline is drawn with ``algos=("rmaddpg", "recurrentppo")``, ``--zoo-algo``).
+DEFAULT_ZOO_ALGOS = ("rmaddpg",)
 _SNR_TOL = 1e-6
 
 
@@ -157,8 +160,13 @@ def _resolve(path: str, index: Path) -> str | None:
     return None
 
 
-def read_zoo_index(index: str | Path, recipes: Sequence[str] | None = DEFAULT_ZOO_RECIPES) -> list[ZooRow]:
-    """The rows of a zoo index (CSV with the columns :data:`ZOO_FIELDS`) whose recipe is chosen.
+def read_zoo_index(
+    index: str | Path,
+    recipes: Sequence[str] | None = DEFAULT_ZOO_RECIPES,
+    algos: Sequence[str] | None = DEFAULT_ZOO_ALGOS,
+) -> list[ZooRow]:
+    """The rows of a zoo index (CSV with the columns :data:`ZOO_FIELDS`) whose recipe and learner are
+    chosen.
 
     A relative path is taken from the current directory if it exists there, else from the index's folder
     or the first of its parents where it exists (``runs/zoo/index.csv`` names paths from the project
@@ -166,9 +174,10 @@ def read_zoo_index(index: str | Path, recipes: Sequence[str] | None = DEFAULT_ZO
 
     :param index: the CSV file.
     :param recipes: the recipes kept (None: all).
+    :param algos: the learners (``algo``) kept (None: all).
     :raises FileNotFoundError: no such index (one line).
     :raises ValueError: missing columns, a bad value, a kept row whose checkpoint does not exist, or a
-        recipe that no row has (one line, naming the file and line).
+        recipe or learner that no row has (one line, naming the file and line).
     """
     index = Path(index)
     if not index.is_file():
@@ -185,6 +194,7 @@ def read_zoo_index(index: str | Path, recipes: Sequence[str] | None = DEFAULT_ZO
         raw = [(reader.line_num, dict(row)) for row in reader]
     rows: list[ZooRow] = []
     seen_recipes: set[str] = set()
+    seen_algos: set[str] = set()
     for line, row in raw:
         where = f"zoo index {str(index)!r} line {line}"
         values = {f: (row.get(f) or "").strip() for f in ZOO_FIELDS}
@@ -192,7 +202,10 @@ def read_zoo_index(index: str | Path, recipes: Sequence[str] | None = DEFAULT_ZO
         if empty:
             raise ValueError(f"{where}: empty {', '.join(empty)}")
         seen_recipes.add(values["recipe"])
+        seen_algos.add(values["algo"])
         if recipes is not None and values["recipe"] not in recipes:
+            continue
+        if algos is not None and values["algo"] not in algos:
             continue
         try:
             snr_db = float(values["snr_db"])
@@ -222,12 +235,13 @@ def read_zoo_index(index: str | Path, recipes: Sequence[str] | None = DEFAULT_ZO
                 recipe=values["recipe"],
             )
         )
-    absent = [r for r in (recipes or ()) if r not in seen_recipes]
-    if absent:
-        there = ", ".join(sorted(seen_recipes)) or "none"
-        raise ValueError(
-            f"zoo index {str(index)!r} has no row of recipe {', '.join(absent)} (it has: {there})"
-        )
+    for what, wanted, seen in (("recipe", recipes, seen_recipes), ("algo", algos, seen_algos)):
+        absent = [r for r in (wanted or ()) if r not in seen]
+        if absent:
+            there = ", ".join(sorted(seen)) or "none"
+            raise ValueError(
+                f"zoo index {str(index)!r} has no row of {what} {', '.join(absent)} (it has: {there})"
+            )
     return rows
 
 
@@ -473,6 +487,7 @@ def make_curves(
     on_result: Callable[[CurvePoint], None] | None = None,
     zoo: str | Path | None = None,
     zoo_recipes: Sequence[str] = DEFAULT_ZOO_RECIPES,
+    zoo_algos: Sequence[str] = DEFAULT_ZOO_ALGOS,
 ) -> dict[str, Path]:
     """Compute Fig. 1 and Fig. 2 and write ``fig1.csv``, ``fig1.png``, ``fig2.csv``, ``fig2.png``.
 
@@ -494,12 +509,13 @@ def make_curves(
     :param on_result: callback per evaluation.
     :param zoo: a zoo index (:func:`read_zoo_index`) whose rows are drawn at the points they name.
     :param zoo_recipes: the index's recipes drawn.
+    :param zoo_algos: the index's learners drawn.
     """
     from effcomm.policies import make_policy
 
     out = Path(out_dir)
     base = base or GuideScoutConfig()
-    zoo_rows = read_zoo_index(zoo, zoo_recipes) if zoo is not None else []
+    zoo_rows = read_zoo_index(zoo, zoo_recipes, zoo_algos) if zoo is not None else []
     fig1_jobs, fig2_jobs = figure_jobs(policies, zoo_rows, snrs, steps_list, fig1_steps, fig2_snr, base)
     for spec in dict.fromkeys(job[1] for job in (*fig1_jobs, *fig2_jobs)):
         make_policy(spec)  # validates every spec (and checkpoint) before any work

@@ -57,7 +57,7 @@ def _write_models(folder: Path) -> None:
     (folder / "a.toy").write_text("hc-2phase\n", encoding="utf-8")
     (folder / "b.toy").write_text("hc-mmse\n", encoding="utf-8")
     (folder / "c.toy").write_text("hc-2phase:power=clip\n", encoding="utf-8")
-    for name in ("off.toy", "paper.toy"):
+    for name in ("off.toy", "paper.toy", "ppo.toy"):
         (folder / name).write_text("hc-mmse\n", encoding="utf-8")
 
 
@@ -73,6 +73,7 @@ def _index(tmp_path: Path) -> Path:
         "models/off.toy,rmaddpg,-4,10,true,0,final,default",  # -4 dB: not on Fig. 1's grid
         "models/off.toy,rmaddpg,0,11,true,0,final,default",  # 11 steps: on neither figure
         "models/paper.toy,rmaddpg,-3,10,true,5,selected,paper",  # another recipe
+        "models/ppo.toy,recurrentppo,0,10,true,0,final,default",  # another learner
     ]
     index = tmp_path / "runs" / "zoo" / "index.csv"
     index.parent.mkdir(parents=True)
@@ -157,7 +158,20 @@ def test_other_recipes_are_chosen_by_name(tmp_path: Path) -> None:
     assert learned == [("rmaddpg", "5", "paper", "-3.0")]
     assert set(LOADS) == {"paper.toy"}
     assert not [r for r in _rows(out / "fig2.csv") if r["recipe"]]
-    assert len(read_zoo_index(index, None)) == 7
+    assert len(read_zoo_index(index, None, None)) == 8
+
+
+@pytest.mark.usefixtures("toy_loader")
+def test_other_learners_are_chosen_by_name(tmp_path: Path) -> None:
+    index = _index(tmp_path)
+    assert {r.algo for r in read_zoo_index(index)} == {"rmaddpg"}  # the figures' learner by default
+    both = read_zoo_index(index, algos=["rmaddpg", "recurrentppo"])
+    assert sorted(Path(r.path).name for r in both if r.algo == "recurrentppo") == ["ppo.toy"]
+    out = _curves(tmp_path, index, zoo_algos=["recurrentppo"])
+    learned = [(r["policy"], r["snr_db"], r["steps_max"]) for r in _rows(out / "fig1.csv") if r["recipe"]]
+    assert learned == [("recurrentppo", "0.0", "10")]
+    with pytest.raises(ValueError, match="no row of algo td3"):
+        read_zoo_index(index, algos=["td3"])
 
 
 @pytest.mark.usefixtures("toy_loader")
@@ -258,9 +272,12 @@ def test_bad_index_is_one_line_exit_2_and_nothing_written(
         assert not (tmp_path / "out").exists()
 
 
-def test_a_recipe_without_an_index_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    argv = ["curves", "--out", str(tmp_path / "out"), "--zoo-recipe", "paper", "--no-progress"]
+@pytest.mark.parametrize("flag", ["--zoo-recipe", "--zoo-algo"])
+def test_a_recipe_or_learner_without_an_index_is_refused(
+    flag: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["curves", "--out", str(tmp_path / "out"), flag, "paper", "--no-progress"]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert err == "effcomm: error: --zoo-recipe needs --zoo INDEX.csv\n"
+    assert err == f"effcomm: error: {flag} needs --zoo INDEX.csv\n"
     assert not (tmp_path / "out").exists()
