@@ -32,6 +32,9 @@ def test_import_effcomm_registers_ids_without_heavy_modules():
     heavy, ids = json.loads(proc.stdout)
     assert heavy == []
     assert ids == [f"effcomm/GuideScout{name}-v0" for name in ("", "NoContext", "SNR", "Small")]
+    import effcomm
+
+    assert all(f"``{i}``" in (effcomm.__doc__ or "") for i in ids)  # the package docstring names them all
 
 
 def _step_until_done(env, action):
