@@ -109,6 +109,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         default=None,
         help="continue from this checkpoint (.zip): its steps, episodes, schedules and training stream",
     )
+    parser.add_argument(
+        "--init-from",
+        "--trained-agent",
+        "-i",
+        type=Path,
+        default=None,
+        help="fine-tune: start from this R-MADDPG checkpoint's networks (same world and architecture; "
+        "another SNR or steps_max is the point), then train as configured (a fresh run: steps, "
+        "optimizer and schedules start at 0)",
+    )
     parser.add_argument("--log-folder", "-f", type=Path, default=Path("runs"), help="root of the run folders")
     parser.add_argument("--run-dir", type=Path, default=None, help="explicit run folder (no numbering)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
@@ -302,6 +312,26 @@ def export_scalars(run_dir: Path, out: Path | None = None) -> Path | None:
     return out
 
 
+def init_networks(model: Any, source: Any, config: Any, name: str) -> None:
+    """Fine-tuning: copy every network of ``source`` (actors, critic and their targets) into ``model``.
+
+    :param model: the new :class:`~agents.rmaddpg.RMADDPG`. :param source: the trained one.
+    :param config: the new run's game. :param name: how to name ``source`` in errors.
+    :raises ValueError: another world (H, W, k, context), another architecture, or another SNR input.
+    """
+    from agents.rmaddpg.rmaddpg import check_world
+
+    check_world(source.policy, config, f"--init-from {name}")
+    mine, theirs = model.policy.state_dict(), source.policy.state_dict()
+    shapes = {k: tuple(v.shape) for k, v in mine.items()}
+    if shapes != {k: tuple(v.shape) for k, v in theirs.items()}:
+        raise ValueError(
+            f"--init-from {name}: its networks differ from this run's (policy_kwargs net_arch, gru_size, "
+            "observe_snr or critic inputs)"
+        )
+    model.policy.load_state_dict(theirs)
+
+
 def run(args: argparse.Namespace) -> int:
     """Train as ``args`` says (see :func:`add_arguments`); return the exit status.
 
@@ -312,6 +342,8 @@ def run(args: argparse.Namespace) -> int:
     if algo not in ALGOS:
         raise ValueError(f"unknown --algo {algo!r}; choose one of {', '.join(ALGOS)}")
     if algo == "recurrentppo":
+        if getattr(args, "init_from", None) is not None:
+            raise ValueError("--init-from takes an R-MADDPG checkpoint (--algo rmaddpg)")
         from agents.recurrentppo.train import run as run_recurrentppo
 
         return run_recurrentppo(args)
@@ -348,6 +380,10 @@ def run(args: argparse.Namespace) -> int:
         load_checkpoint(Path(args.resume))  # a bad checkpoint is refused before anything is written
     elif args.resume is not None:
         load_rmaddpg(args.resume)
+    init_from = getattr(args, "init_from", None)
+    if init_from is not None and args.resume is not None:
+        raise ValueError("--init-from starts a new run from a model; --resume continues one: choose one")
+    source = load_rmaddpg(init_from) if init_from is not None else None
     keys = algo_keys()
     algo_kwargs = {k: v for k, v in params.items() if k in keys}
     algo_kwargs["learning_rate"] = learning_rate_schedule(params["learning_rate"])
@@ -377,6 +413,8 @@ def run(args: argparse.Namespace) -> int:
             device=args.device,
             **algo_kwargs,
         )
+        if source is not None:
+            init_networks(model, source, config, str(init_from))
 
     if args.run_dir is not None:
         run_dir = Path(args.run_dir)
@@ -398,6 +436,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "hyperparams": params,
         "resume": relative_path(args.resume) if args.resume else None,
+        "init_from": relative_path(init_from) if init_from is not None else None,
         "train_stream_seed": args.seed + TRAIN_STREAM_OFFSET,
         "train_stream_start": stream_start,
         "eval_stream_seed": args.seed + EVAL_STREAM_OFFSET,

@@ -130,3 +130,73 @@ def test_ctrl_c_leaves_a_loadable_checkpoint_and_resume_continues(
     assert record["resume"].endswith("interrupted_model.zip") and record["command"]
     first = yaml.safe_load((tmp_path / "rmaddpg" / "GuideScoutSmall-v0_1" / "config.yml").read_text())
     assert first["train_stream_start"] == 0 and "commit" in first and "dirty" in first
+
+
+def test_init_from_fine_tunes_a_trained_model_at_another_point(tmp_path: Path) -> None:
+    assert train.run(small_args(tmp_path / "a", "--hyperparams", "final_eval_episodes=0")) == 0
+    source = tmp_path / "a" / "rmaddpg" / "GuideScoutSmall-v0_1" / "final_model.zip"
+    # no update (learning_starts beyond the run): the new run's model is the source's networks, now at
+    # another SNR and steps_max
+    args = small_args(
+        tmp_path / "b",
+        "--init-from",
+        str(source),
+        "--snr-db",
+        "5",
+        "--steps-max",
+        "25",
+        "--timesteps",
+        "480",
+        "--hyperparams",
+        "final_eval_episodes=0",
+        "learning_starts=10000",
+    )
+    assert train.run(args) == 0
+    run_dir = tmp_path / "b" / "rmaddpg" / "GuideScoutSmall-v0_1"
+    config = yaml.safe_load((run_dir / "config.yml").read_text())
+    assert config["init_from"] == str(source) and config["env"]["snr_db"] == 5.0
+    assert config["env"]["steps_max"] == 25 and config["resume"] is None
+    mine, theirs = load_rmaddpg(run_dir / "final_model.zip"), load_rmaddpg(source)
+    a, b = mine.policy.state_dict(), theirs.policy.state_dict()
+    assert a.keys() == b.keys() and all(bool((a[k] == b[k]).all()) for k in a)
+    # and with training it moves on from there
+    args = small_args(
+        tmp_path / "c",
+        "--init-from",
+        str(source),
+        "--snr-db",
+        "5",
+        "--timesteps",
+        "480",
+        "--hyperparams",
+        "final_eval_episodes=0",
+        "learning_starts=100",
+    )
+    assert train.run(args) == 0
+    tuned = load_rmaddpg(tmp_path / "c" / "rmaddpg" / "GuideScoutSmall-v0_1" / "final_model.zip")
+    c = tuned.policy.state_dict()
+    assert any(not bool((c[k] == b[k]).all()) for k in c)
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--k", "3"], "another world"),
+        (["--hyperparams", "policy_kwargs={net_arch: [32], gru_size: 16}"], "networks differ"),
+        (["--resume", "x.zip"], "choose one"),
+        (["--algo", "recurrentppo"], "R-MADDPG checkpoint"),
+    ],
+)
+def test_bad_init_from_is_refused_before_anything_is_written(
+    tmp_path: Path, extra: list[str], match: str
+) -> None:
+    assert train.run(small_args(tmp_path / "a", "--hyperparams", "final_eval_episodes=0")) == 0
+    source = tmp_path / "a" / "rmaddpg" / "GuideScoutSmall-v0_1" / "final_model.zip"
+    if extra[0] == "--resume":
+        extra = ["--resume", str(source)]
+    with pytest.raises(ValueError, match=match) as info:
+        train.run(small_args(tmp_path / "b", "--init-from", str(source), *extra))
+    assert "\n" not in str(info.value)
+    assert not (tmp_path / "b").exists()
+    with pytest.raises(ValueError, match="not found"):
+        train.run(small_args(tmp_path / "b", "--init-from", str(tmp_path / "missing.zip")))
