@@ -5,7 +5,9 @@ leaves R-MADDPG's to R-MADDPG's loader), and bad input is a one-line error with 
 
 from __future__ import annotations
 
+import argparse
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -33,6 +35,8 @@ from agents.recurrentppo.loading import (  # noqa: E402
     load_recurrentppo,
 )
 from agents.recurrentppo.policies import FEATURES_DIM, RoleGatedLSTM, TurnLstmPolicy  # noqa: E402
+from agents.recurrentppo.train import resume_path  # noqa: E402
+from agents.recurrentppo.train import run as recurrentppo_run  # noqa: E402
 from effcomm.cli import main as effcomm_main  # noqa: E402
 from effcomm.envs.vec_env import GuideScoutVecEnv, config_for_env_id  # noqa: E402
 from effcomm.runner import run_episodes  # noqa: E402
@@ -265,6 +269,38 @@ def test_train_command_writes_the_run_folder(trained: Path) -> None:
     assert isinstance(load_recurrentppo(trained / "final_model.zip").policy, TurnLstmPolicy)
 
 
+def test_resume_continues_the_run_in_its_folder(trained: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    checkpoint = run / "checkpoints" / "recurrentppo_1280_steps.zip"
+    state = json.loads(resume_path(checkpoint).read_text())
+    assert state["timesteps"] == 1280 and state["episodes_started"] > 16 and state["ret_rms"]["count"] > 1
+    argv = ["train", "--algo", "recurrentppo", "--env-id", "effcomm/GuideScoutSmall-v0"]
+    argv += ["--timesteps", "2560", "--n-envs", "16", "--verbose", "0", "--seed", "2"]
+    argv += ["--resume", str(checkpoint)]
+    assert effcomm_main([*argv, "--hyperparams", *TINY]) == 0
+    config = yaml.safe_load((run / "config.yml").read_text())
+    assert config["resumed_at"] == 1280 and config["timesteps_done"] == 2560
+    assert config["train_stream_start"] == state["episodes_started"]
+    assert config["episodes_started"] > state["episodes_started"]  # the stream went on from there
+    rows = (run / "evaluations.csv").read_text().splitlines()
+    assert len(rows) == 1 + 4 and rows[-1].split(",")[0] == "2560"  # two evaluations before, two after
+    assert resume_path(run / "checkpoints" / "recurrentppo_2560_steps.zip").is_file()
+    assert load_recurrentppo(run / "final_model.zip").num_timesteps == 2560
+    # finished: nothing left to train; a checkpoint without its sidecar is refused
+    with pytest.raises(ValueError, match="nothing left to train"):
+        recurrentppo_run(argparse.Namespace(**{**vars(_parse(argv)), "timesteps": 1280}))
+    resume_path(checkpoint).unlink()
+    with pytest.raises(ValueError, match="no resume state"):
+        recurrentppo_run(_parse(argv))
+
+
+def _parse(argv: list[str]) -> argparse.Namespace:
+    from agents.train import add_arguments
+
+    return add_arguments(argparse.ArgumentParser()).parse_args([*argv[1:], "--hyperparams", *TINY])
+
+
 def test_effcomm_eval_reads_the_checkpoint_through_the_registry(
     trained: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -314,7 +350,7 @@ def test_each_loader_takes_its_own_zips(trained: Path, tmp_path: Path) -> None:
         (["--hyperparams", "clip_range=abc"], "clip_range must be a finite number"),
         (["--hyperparams", "policy_kwargs={shared_lstm: true}"], "fixed by the turn-taking policy"),
         (["--hyperparams", "policy_kwargs={bogus: 1}"], "bad recurrentppo hyperparameters"),
-        (["--resume", "x.zip"], "--resume is not offered"),
+        (["--resume", "x.zip"], "checkpoint not found"),
         (["--snr-db", "100"], "SNR"),
     ],
 )

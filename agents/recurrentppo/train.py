@@ -21,7 +21,13 @@ Training episodes come from stream ``seed + 1_000_000``. A timestep is one turn 
 step is two). ``normalize_reward: true`` scales the rewards the learner sees by the running standard
 deviation of the discounted return (SB3's ``VecNormalize``, observations untouched, so a checkpoint needs
 no statistics to act); episode returns in TensorBoard and every evaluation are the game's own.
-``--resume`` is not offered for this learner (one-line error).
+
+``--resume RUN/checkpoints/recurrentppo_<steps>_steps.zip`` (or ``RUN/interrupted_model.zip``) continues an
+interrupted run in its own folder: every checkpoint has a sidecar ``<name>.resume.json``
+(:func:`resume_state`) with the reward normalizer's statistics and the number of training episodes handed
+out, so the resumed run continues the timestep count, the learning-rate schedule, the normalizer and the
+training stream (after the episodes the interrupted run had started; the games running at the checkpoint
+are abandoned, and their LSTM states with them). Give the same options as the interrupted run.
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ from typing import Any
 
 import yaml
 
-from agents.callbacks import BatchedEvalCallback
+from agents.callbacks import AtomicCheckpointCallback, BatchedEvalCallback
 from agents.train import (
     EVAL_STREAM_OFFSET,
     HELDOUT_STREAM_OFFSET,
@@ -155,6 +161,83 @@ def validate(params: dict[str, Any]) -> None:
         raise ValueError(f"policy_kwargs must be a mapping, got {params['policy_kwargs']!r}")
 
 
+RESUME_SUFFIX = ".resume.json"
+
+
+def resume_state(model: Any, env: Any) -> dict[str, Any]:
+    """What a checkpoint needs beside the model zip to be resumed: the timesteps, the training episodes
+    handed out (``env.next_episode``) and the reward normalizer's running statistics (if any).
+
+    :param model: the RecurrentPPO model. :param env: the :class:`TurnTakingVecEnv` under the normalizer.
+    """
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    state: dict[str, Any] = {"timesteps": int(model.num_timesteps), "episodes_started": int(env.next_episode)}
+    wrapper = model.get_env()
+    if isinstance(wrapper, VecNormalize):
+        rms = wrapper.ret_rms
+        state["ret_rms"] = {"mean": float(rms.mean), "var": float(rms.var), "count": float(rms.count)}
+    return state
+
+
+def save_resumable(model: Any, env: Any, path: Path) -> Path:
+    """Save ``model`` at ``path`` and its :func:`resume_state` beside it (both atomically).
+
+    :param model: the model. :param env: the turn-taking env. :param path: the ``.zip``.
+    """
+    from agents.callbacks import save_atomic
+    from effcomm.io import atomic_write_json
+
+    out = save_atomic(model, path)
+    atomic_write_json(resume_path(out), resume_state(model, env))
+    return out
+
+
+def resume_path(checkpoint: Path) -> Path:
+    """The sidecar of a checkpoint: ``name.zip`` → ``name.resume.json``. :param checkpoint: the zip."""
+    return Path(checkpoint).with_suffix(RESUME_SUFFIX)
+
+
+def read_resume(checkpoint: Path) -> dict[str, Any]:
+    """A checkpoint's resume state, checked. :param checkpoint: the ``.zip``.
+
+    :raises ValueError: missing checkpoint, not a RecurrentPPO checkpoint, or no readable sidecar.
+    """
+    from agents.recurrentppo.loading import load_recurrentppo
+
+    load_recurrentppo(checkpoint)  # missing, truncated or foreign: one line
+    side = resume_path(checkpoint)
+    try:
+        state = json.loads(side.read_text())
+        int(state["timesteps"]), int(state["episodes_started"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(
+            f"{checkpoint}: no resume state ({side.name}: {type(exc).__name__}); only checkpoints written "
+            "by effcomm train --algo recurrentppo can be resumed"
+        ) from None
+    return dict(state)
+
+
+def resume_run_dir(checkpoint: Path) -> Path:
+    """The run folder of a checkpoint (``RUN/checkpoints/x.zip`` or ``RUN/x.zip`` → ``RUN``)."""
+    parent = Path(checkpoint).parent
+    return parent.parent if parent.name == "checkpoints" else parent
+
+
+class ResumableCheckpointCallback(AtomicCheckpointCallback):
+    """:class:`~agents.callbacks.AtomicCheckpointCallback` whose checkpoints get a resume sidecar
+    (:func:`save_resumable`). :param env: the turn-taking env; the other arguments are SB3's."""
+
+    def __init__(self, env: Any, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.turn_env = env
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            save_resumable(self.model, self.turn_env, Path(self._checkpoint_path(extension="zip")))
+        return True
+
+
 class RecurrentPPOEvalCallback(BatchedEvalCallback):
     """:class:`~agents.callbacks.BatchedEvalCallback` playing the turn-taking policy's guide and scout."""
 
@@ -177,16 +260,22 @@ def run(args: argparse.Namespace) -> int:
     import torch
     from sb3_contrib import RecurrentPPO
 
-    from agents.callbacks import AtomicCheckpointCallback, save_atomic
+    from agents.callbacks import save_atomic
     from agents.recurrentppo.env import TurnTakingVecEnv
     from agents.recurrentppo.policies import TurnLstmPolicy
-    from agents.train import DEFAULT_ENV_ID, export_scalars, next_run_dir, provenance, relative_command
+    from agents.train import (
+        DEFAULT_ENV_ID,
+        export_scalars,
+        next_run_dir,
+        provenance,
+        relative_command,
+        relative_path,
+    )
     from effcomm.envs.config import GuideScoutConfig
     from effcomm.envs.vec_env import config_for_env_id
     from effcomm.io import atomic_write_text
 
-    if args.resume is not None:
-        raise ValueError("--resume is not offered for --algo recurrentppo; start a new run")
+    resume = read_resume(Path(args.resume)) if args.resume is not None else None
     if args.threads < 1:
         raise ValueError(f"threads must be >= 1, got {args.threads}")
     no_context = args.context is False
@@ -208,6 +297,11 @@ def run(args: argparse.Namespace) -> int:
     algo_kwargs["learning_rate"] = learning_rate_schedule(params.get("learning_rate", 3e-4))
     algo_kwargs["policy_kwargs"] = {**(params.get("policy_kwargs") or {}), "k": config.k}
 
+    if resume is not None and resume["timesteps"] >= int(params["n_timesteps"]):
+        raise ValueError(
+            f"{args.resume}: already at {resume['timesteps']} of n_timesteps {params['n_timesteps']}: "
+            "nothing left to train"
+        )
     torch.set_num_threads(args.threads)
     env = TurnTakingVecEnv(config, n_envs=n_envs, seed=args.seed, stream_offset=TRAIN_STREAM_OFFSET)
     train_env: Any = env
@@ -230,10 +324,22 @@ def run(args: argparse.Namespace) -> int:
         )
     except (TypeError, AssertionError, RuntimeError) as exc:
         raise ValueError(f"bad recurrentppo hyperparameters: {str(exc).splitlines()[0]}") from None
+    if resume is not None:
+        # the interrupted run's networks, optimizer, timesteps and schedule; its normalizer and stream
+        model = RecurrentPPO.load(Path(args.resume), env=train_env, device=args.device)
+        model.set_random_seed(args.seed)
+        if "ret_rms" in resume and hasattr(train_env, "ret_rms"):
+            rms = train_env.ret_rms
+            saved = resume["ret_rms"]
+            rms.mean, rms.var, rms.count = (np.float64(saved[k]) for k in ("mean", "var", "count"))
+        env.start_at(int(resume["episodes_started"]))
 
-    run_dir = (
-        Path(args.run_dir) if args.run_dir is not None else next_run_dir(Path(args.log_folder), env_id, ALGO)
-    )
+    if args.run_dir is not None:
+        run_dir = Path(args.run_dir)
+    elif args.resume is not None:
+        run_dir = resume_run_dir(Path(args.resume))
+    else:
+        run_dir = next_run_dir(Path(args.log_folder), env_id, ALGO)
     run_dir.mkdir(parents=True, exist_ok=True)
     model.tensorboard_log = str(run_dir)
     record: dict[str, Any] = {
@@ -243,7 +349,10 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "hyperparams": params,
         "face": "agents.recurrentppo.env.TurnTakingVecEnv (a timestep is one turn; a game step is two)",
+        "resume": relative_path(args.resume) if args.resume is not None else None,
+        "resumed_at": int(resume["timesteps"]) if resume is not None else 0,
         "train_stream_seed": args.seed + TRAIN_STREAM_OFFSET,
+        "train_stream_start": int(resume["episodes_started"]) if resume is not None else 0,
         "eval_stream_seed": args.seed + EVAL_STREAM_OFFSET,
         "heldout_stream_seed": args.seed + HELDOUT_STREAM_OFFSET,
         "command": relative_command(sys.argv),
@@ -273,7 +382,8 @@ def run(args: argparse.Namespace) -> int:
     callbacks: list[Any] = [eval_cb]
     if params.get("checkpoint_freq"):
         callbacks.append(
-            AtomicCheckpointCallback(
+            ResumableCheckpointCallback(
+                env,
                 save_freq=max(int(params["checkpoint_freq"]) // n_envs, 1),
                 save_path=str(run_dir / "checkpoints"),
                 name_prefix=ALGO,
@@ -286,15 +396,17 @@ def run(args: argparse.Namespace) -> int:
             import warnings
 
             warnings.filterwarnings("ignore", message="rich is experimental")
+        # n_timesteps is the run's total: a resumed run trains what is left (its schedule continues)
         model.learn(
-            total_timesteps=int(params["n_timesteps"]),
+            total_timesteps=int(params["n_timesteps"]) - (int(resume["timesteps"]) if resume else 0),
             callback=callbacks,
             tb_log_name="tb",
+            reset_num_timesteps=resume is None,
             progress_bar=args.progress,
         )
         final = save_atomic(model, run_dir / "final_model.zip")
     except KeyboardInterrupt:
-        final = save_atomic(model, run_dir / "interrupted_model.zip")
+        final = save_resumable(model, env, run_dir / "interrupted_model.zip")
         print(f"interrupted: saved {final}", file=sys.stderr)
         status = 130
     elapsed, cpu = time.time() - start, time.process_time() - cpu_start
