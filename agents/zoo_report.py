@@ -36,8 +36,9 @@ def index_rows(path: Path = INDEX) -> list[dict[str, str]]:
 
 def saved_result(model: Path, stream: int, episodes: int, config: Any) -> dict[str, Any] | None:
     """The final model's ``final_eval.json`` if it holds this very evaluation (same stream, episodes and
-    point: SNR, steps_max, context), else None. A row that uses the model at another point than the one it
-    was trained for is evaluated afresh.
+    point: a fixed SNR, steps_max, context), else None. A row that uses the model at another point than the
+    one it was trained for is evaluated afresh, and so is every row of an SNR-conditioned model (its final
+    evaluation drew the SNR per episode; a row is one fixed SNR).
 
     :param model: the checkpoint. :param stream: episode stream. :param episodes: episode count.
     :param config: the row's :class:`~effcomm.envs.config.GuideScoutConfig`.
@@ -48,7 +49,8 @@ def saved_result(model: Path, stream: int, episodes: int, config: Any) -> dict[s
     data: dict[str, Any] = json.loads(saved.read_text())
     point = data.get("config") or {}
     same_point = (
-        float(point.get("snr_db", float("nan"))) == float(config.snr_db)
+        point.get("snr_db_range") is None  # an SNR-conditioned run's final evaluation draws the SNR
+        and float(point.get("snr_db", float("nan"))) == float(config.snr_db)
         and int(point.get("steps_max", -1)) == int(config.steps_max)
         and bool(point.get("context")) == bool(config.context)
     )
@@ -128,8 +130,14 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
     learner = ALGO_TITLES.get(str(cfg.get("algo")), str(cfg.get("algo")))
     recipes = sorted({str(c["recipe"]) for c in comparisons if c.get("recipe")})
     recipe = f", recipe `{recipes[0]}`" if len(recipes) == 1 else ""
+    snr_range = env.get("snr_db_range")
+    snr_text = (
+        f"SNR {env['snr_db']:g} dB"
+        if snr_range is None
+        else f"SNR drawn per episode from [{snr_range[0]:g}, {snr_range[1]:g}) dB and observed"
+    )
     lines = [
-        f"# {learner}, {cfg['env_id']} (SNR {env['snr_db']:g} dB, steps_max {env['steps_max']}, "
+        f"# {learner}, {cfg['env_id']} ({snr_text}, steps_max {env['steps_max']}, "
         f"context {str(env['context']).lower()}), seed {cfg['seed']}{recipe}",
         "",
         "Made by the project's own command, from the project root (one torch thread):",
@@ -161,7 +169,8 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
         + ".",
         "",
     ]
-    trained = (float(env["snr_db"]), int(env["steps_max"]))
+    # the point it was trained for (none for an SNR-conditioned model: its rows are in SNR order)
+    trained = (float(env["snr_db"]), int(env["steps_max"])) if snr_range is None else None
     comparisons = sorted(
         comparisons, key=lambda c: ((c["snr_db"], c["steps_max"]) != trained, c["snr_db"], c["steps_max"])
     )

@@ -135,6 +135,12 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
         help="the index's learners drawn (default: rmaddpg; recurrentppo too, say; needs --zoo)",
     )
     p.add_argument("--episodes", type=_positive_int, default=1_000_000, help="episodes per point")
+    p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="evaluate every point again (default: reuse the evaluations saved in OUT/points/ by an "
+        "earlier run with the same spec, checkpoint content, game, episodes and seed)",
+    )
     p.add_argument("--seed", type=_nonneg_int, default=0)
     p.add_argument("--snr-min", type=float, default=-10.0)
     p.add_argument("--snr-max", type=float, default=5.0)
@@ -281,6 +287,7 @@ def _cmd_curves(args: argparse.Namespace) -> int:
         zoo=args.zoo,
         zoo_recipes=args.zoo_recipe or DEFAULT_ZOO_RECIPES,
         zoo_algos=args.zoo_algo or DEFAULT_ZOO_ALGOS,
+        reuse=not args.fresh,
     )
     print(json.dumps({k: str(v) for k, v in paths.items()}))
     return 0

@@ -18,7 +18,9 @@ is drawn as the median over the seeds with their min–max band.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
+import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -472,6 +474,59 @@ def figure_jobs(
     return fig1, fig2
 
 
+#: Sub-folder of a curves output folder holding one JSON file per finished evaluation (:func:`point_key`).
+POINTS_DIR = "points"
+
+
+def _file_digest(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def point_key(spec: str, config: GuideScoutConfig, episodes: int, seed: int) -> dict[str, Any]:
+    """What identifies one evaluation of a figure: the spec (with a checkpoint's content digest, so a
+    retrained file at the same path is not mistaken for the old one), the game, the episode count and the
+    seed. Two runs with equal keys evaluate the same episodes with the same policy.
+
+    :param spec: a policy spec or checkpoint path. :param config: the point's game.
+    :param episodes: episodes. :param seed: the episodes' seed.
+    """
+    path = Path(spec)
+    digest = _file_digest(path) if path.is_file() else None
+    return {"spec": spec, "sha256": digest, "config": config.to_dict(), "episodes": episodes, "seed": seed}
+
+
+def _point_file(folder: Path, key: dict[str, Any]) -> Path:
+    name = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:24]
+    return folder / f"{name}.json"
+
+
+def load_point(folder: Path, key: dict[str, Any]) -> EvalResult | None:
+    """A finished evaluation saved under ``folder`` with exactly this key, else None (also for an
+    unreadable file, which is then evaluated again). :param folder: the points folder. :param key:
+    :func:`point_key`."""
+    path = _point_file(folder, key)
+    try:
+        data = json.loads(path.read_text())
+        if data.get("key") != json.loads(json.dumps(key)):
+            return None
+        result = dict(data["result"])
+        result["ci95"] = tuple(result["ci95"])
+        return EvalResult(**result)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def save_point(folder: Path, key: dict[str, Any], result: EvalResult) -> Path:
+    """Save a finished evaluation atomically under ``folder`` (:func:`load_point` reads it back)."""
+    return atomic_write_text(
+        _point_file(folder, key), json.dumps({"key": key, "result": result.to_dict()}, indent=1) + "\n"
+    )
+
+
 def make_curves(
     out_dir: str | Path,
     policies: Sequence[str] = ("hc-mmse", "hc-2phase"),
@@ -488,12 +543,21 @@ def make_curves(
     zoo: str | Path | None = None,
     zoo_recipes: Sequence[str] = DEFAULT_ZOO_RECIPES,
     zoo_algos: Sequence[str] = DEFAULT_ZOO_ALGOS,
+    reuse: bool = True,
 ) -> dict[str, Path]:
     """Compute Fig. 1 and Fig. 2 and write ``fig1.csv``, ``fig1.png``, ``fig2.csv``, ``fig2.png``.
 
     The zoo index is read and every spec built once before any evaluation (a bad index, spec or
     checkpoint fails at once, and nothing is written); a point shared by both figures (Fig. 1's
     ``fig2_snr`` at ``fig1_steps``) is evaluated once and its row written in both.
+
+    The run is resumable: each finished evaluation is saved at once in ``out_dir/points/`` (one JSON file,
+    written atomically), and a later run into the same folder reuses every evaluation whose
+    :func:`point_key` (spec, checkpoint content, game, episodes, seed) is unchanged, so an interrupted run
+    (or a grid too long for one sitting) goes on where it stopped and adding a zoo row costs only its own
+    points. The rows are the same whether an evaluation was reused or not (``seconds`` is the time it
+    took when it was made). A change of the evaluator's code is not part of the key: ``reuse=False``
+    (``effcomm curves --fresh``) evaluates everything again.
 
     :param out_dir: output folder.
     :param policies: policy specs drawn at every point (the heuristics).
@@ -510,6 +574,7 @@ def make_curves(
     :param zoo: a zoo index (:func:`read_zoo_index`) whose rows are drawn at the points they name.
     :param zoo_recipes: the index's recipes drawn.
     :param zoo_algos: the index's learners drawn.
+    :param reuse: reuse the evaluations saved in ``out_dir/points/`` (False: evaluate every point again).
     """
     from effcomm.policies import make_policy
 
@@ -520,6 +585,7 @@ def make_curves(
     for spec in dict.fromkeys(job[1] for job in (*fig1_jobs, *fig2_jobs)):
         make_policy(spec)  # validates every spec (and checkpoint) before any work
     done: dict[tuple[str, GuideScoutConfig], EvalResult] = {}
+    points_dir = out / POINTS_DIR
 
     def run(jobs: Sequence[_Job]) -> list[CurvePoint]:
         points = []
@@ -527,7 +593,13 @@ def make_curves(
             result = done.get((spec, cfg))
             fresh = result is None
             if result is None:
-                result = failure_probability(spec, cfg, episodes, seed, workers=workers, progress=progress)
+                key = point_key(spec, cfg, episodes, seed)
+                result = load_point(points_dir, key) if reuse else None
+                if result is None:
+                    result = failure_probability(
+                        spec, cfg, episodes, seed, workers=workers, progress=progress
+                    )
+                    save_point(points_dir, key, result)
                 done[(spec, cfg)] = result
             point = CurvePoint(scheme, spec, result, train_seed, recipe)
             points.append(point)

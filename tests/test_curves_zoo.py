@@ -281,3 +281,34 @@ def test_a_recipe_or_learner_without_an_index_is_refused(
     err = capsys.readouterr().err
     assert err == f"effcomm: error: {flag} needs --zoo INDEX.csv\n"
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.usefixtures("toy_loader")
+def test_a_second_run_reuses_the_saved_points_and_redoes_what_changed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Resumable figures: every finished evaluation is saved in OUT/points/; a rerun with the same
+    spec, checkpoint content, game, episodes and seed reuses it, and writes the same rows."""
+    import effcomm.curves as curves
+
+    index = _index(tmp_path)
+    out = _curves(tmp_path, index)
+    first = {name: (out / name).read_text() for name in ("fig1.csv", "fig2.csv")}
+    saved = sorted((out / curves.POINTS_DIR).glob("*.json"))
+    assert len(saved) == 2 * (len(SNRS) + len(STEPS)) - 2 + 4  # heuristics (0 dB / 10 shared) + 4 learned
+    calls: list[str] = []
+
+    def counting(spec: str, *args: object, **kwargs: object) -> object:
+        calls.append(Path(spec).name)
+        return failure_probability(spec, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(curves, "failure_probability", counting)
+    assert _curves(tmp_path, index) == out and not calls  # nothing evaluated again
+    assert {name: (out / name).read_text() for name in first} == first
+    (tmp_path / "models" / "b.toy").write_text("hc-2phase\n", encoding="utf-8")  # retrained in place
+    saved[0].write_text("{not json")  # a damaged file is evaluated again, not trusted
+    _curves(tmp_path, index)
+    assert "b.toy" in calls and len(calls) == 2, calls
+    calls.clear()
+    _curves(tmp_path, index, reuse=False)
+    assert len(calls) == len(saved)

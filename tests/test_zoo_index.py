@@ -39,7 +39,16 @@ def test_every_row_loads_and_matches_its_config(row: dict[str, str]) -> None:
     assert cfg["algo"] == row["algo"] and int(cfg["seed"]) == int(row["seed"])
     assert cfg["env"]["context"] == (row["context"] == "true")
     trained = (float(cfg["env"]["snr_db"]), int(cfg["env"]["steps_max"]))
-    if (float(row["snr_db"]), int(row["steps_max"])) != trained:
+    snr_range = cfg["env"].get("snr_db_range")
+    if snr_range is not None:
+        # an SNR-conditioned model (SNR drawn per episode and observed): used at SNRs of its range, at the
+        # steps_max it was trained for, and its rows differ in the SNR only
+        assert cfg["env"]["observe_snr"] is True
+        assert snr_range[0] <= float(row["snr_db"]) <= snr_range[1]
+        assert int(row["steps_max"]) == trained[1]
+        same = {"algo", "seed", "context", "kind", "recipe", "steps_max"}
+        assert all(all(r[f] == row[f] for f in same) for r in ROWS if r["path"] == row["path"]), row
+    elif (float(row["snr_db"]), int(row["steps_max"])) != trained:
         # a model used at another point than it was trained for: its training point has a row too, and
         # the rows differ in the point only
         same = {"algo", "seed", "context", "kind", "recipe"}
@@ -57,6 +66,7 @@ def test_every_row_loads_and_matches_its_config(row: dict[str, str]) -> None:
     else:
         policy = load_rmaddpg(path).policy
         assert policy.context == (row["context"] == "true") and policy.k == cfg["env"]["k"]
+        assert policy.observe_snr == (snr_range is not None)
         # a recipe that says the channel gradient was stopped is one whose policy stopped it
         assert policy.channel_gradient == ("no-channel-gradient" not in row["recipe"])
         assert kwargs.get("channel_gradient", True) == policy.channel_gradient

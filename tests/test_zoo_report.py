@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from agents.zoo_report import folder_readme, markdown, saved_result
@@ -54,3 +55,19 @@ def test_readme_and_table_list_every_point_the_model_is_used_at() -> None:
     assert "recipe `default`" in text.splitlines()[0]
     md = markdown(rows).splitlines()
     assert "| SNR (dB) | steps_max |" in md[0] and len(md) == 2 + len(rows)
+
+
+def test_an_snr_conditioned_final_eval_is_never_reused_for_a_fixed_snr_row(tmp_path: Path) -> None:
+    model = tmp_path / "final_model.zip"
+    model.write_bytes(b"")
+    saved = {
+        "seed": 3000000,
+        "episodes": 1000,
+        "failures": 1,
+        "config": {"snr_db": 0.0, "steps_max": 45, "context": True, "snr_db_range": [-10.0, 5.0]},
+    }
+    (tmp_path / "final_eval.json").write_text(json.dumps(saved))
+    assert saved_result(model, 3000000, 1000, GuideScoutConfig(snr_db=0.0, steps_max=45)) is None
+    saved["config"]["snr_db_range"] = None  # the same file at a fixed SNR is reused
+    (tmp_path / "final_eval.json").write_text(json.dumps(saved))
+    assert saved_result(model, 3000000, 1000, GuideScoutConfig(snr_db=0.0, steps_max=45)) == saved
