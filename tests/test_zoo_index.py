@@ -66,7 +66,7 @@ def test_every_row_loads_and_matches_its_config(row: dict[str, str]) -> None:
     else:
         policy = load_rmaddpg(path).policy
         assert policy.context == (row["context"] == "true") and policy.k == cfg["env"]["k"]
-        assert policy.observe_snr == (snr_range is not None)
+        assert policy.observe_snr == bool(cfg["env"].get("observe_snr", False))
         # a recipe that says the channel gradient was stopped is one whose policy stopped it
         assert policy.channel_gradient == ("no-channel-gradient" not in row["recipe"])
         assert kwargs.get("channel_gradient", True) == policy.channel_gradient
