@@ -18,9 +18,10 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
-# Figs. 1-2: HC (MMSE), HC (2 Phase), HC (Search) and the zoo index's default-recipe learned models (at the
-# points they were trained for), 10^6 episodes a point; curves-quick: 10^5 episodes, in results/curves-quick.
-CURVES_ARGS := --policies hc-mmse hc-2phase hc-search --zoo runs/zoo/index.csv
+# Figs. 1-2: HC (MMSE), HC (2 Phase), HC (Search) and the zoo index's learned models of the default and
+# snr-conditioned recipes (each at the points its rows name), 10^6 episodes a point; resumable (OUT/points/);
+# curves-quick: 10^5 episodes, in results/curves-quick.
+CURVES_ARGS := --policies hc-mmse hc-2phase hc-search --zoo runs/zoo/index.csv --zoo-recipe default snr-conditioned
 
 curves: $(STAMP)
 	$(BIN)/effcomm curves --out results/curves $(CURVES_ARGS)

@@ -71,3 +71,16 @@ def test_an_snr_conditioned_final_eval_is_never_reused_for_a_fixed_snr_row(tmp_p
     saved["config"]["snr_db_range"] = None  # the same file at a fixed SNR is reused
     (tmp_path / "final_eval.json").write_text(json.dumps(saved))
     assert saved_result(model, 3000000, 1000, GuideScoutConfig(snr_db=0.0, steps_max=45)) == saved
+
+
+def test_an_snr_conditioned_models_readme_names_its_range_and_lists_its_snrs_in_order() -> None:
+    folder = ROOT / "runs" / "zoo" / "rmaddpg" / "GuideScoutSNR-v0_1"  # SNR drawn over [-10, 5) dB
+    rows = [
+        {**_comparison(45, 3, 20), "snr_db": snr, "recipe": "snr-conditioned", "seed": 0}
+        for snr in (0.0, -10.0, 5.0)
+    ]
+    text = folder_readme(folder, rows)
+    assert "SNR drawn per episode from [-10, 5) dB and observed" in text.splitlines()[0]
+    table = [line for line in text.splitlines() if line.startswith("| ") and "| 45 |" in line]
+    assert [line.split("|")[1].strip() for line in table] == ["-10", "0", "5"]
+    assert "(trained here)" not in text
