@@ -9,6 +9,7 @@ so every evaluation takes milliseconds.
 from __future__ import annotations
 
 import csv
+import json
 import sys
 from pathlib import Path
 
@@ -306,7 +307,8 @@ def test_a_second_run_reuses_the_saved_points_and_redoes_what_changed(
     assert _curves(tmp_path, index) == out and not calls  # nothing evaluated again
     assert {name: (out / name).read_text() for name in first} == first
     (tmp_path / "models" / "b.toy").write_text("hc-2phase\n", encoding="utf-8")  # retrained in place
-    saved[0].write_text("{not json")  # a damaged file is evaluated again, not trusted
+    damaged = next(p for p in saved if "b.toy" not in json.loads(p.read_text())["key"]["spec"])
+    damaged.write_text("{not json")  # a damaged file is evaluated again, not trusted
     _curves(tmp_path, index)
     assert "b.toy" in calls and len(calls) == 2, calls
     calls.clear()
