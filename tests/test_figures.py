@@ -58,3 +58,33 @@ def test_pngs_exist_and_the_readme_shows_them() -> None:
     for name in ("fig1.png", "fig2.png"):
         assert (FIGURES / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"](docs/figures/{name})" in readme
+
+
+def _drawn_recipes() -> list[str]:
+    """The recipes ``make curves`` draws (its ``--zoo-recipe`` in the Makefile's CURVES_ARGS)."""
+    line = next(s for s in (ROOT / "Makefile").read_text().splitlines() if s.startswith("CURVES_ARGS"))
+    words = line.split()
+    start = words.index("--zoo-recipe") + 1
+    end = next((j for j in range(start, len(words)) if words[j].startswith("-")), len(words))
+    return words[start:end]
+
+
+def test_the_figures_hold_every_model_of_the_drawn_recipes_at_their_points() -> None:
+    """Not stale: each R-MADDPG index row of a recipe `make curves` draws, at a point of a figure, is in
+    that figure's CSV (the redraw after the SNR-conditioned agent, issue 10)."""
+    recipes = _drawn_recipes()
+    assert "default" in recipes and "snr-conditioned" in recipes, recipes
+    figures = {
+        "fig1.csv": {(snr, 45) for snr in FIG1_SNRS},
+        "fig2.csv": {(0.0, steps) for steps in FIG2_STEPS},
+    }
+    for name, points in figures.items():
+        drawn = {(r["spec"], float(r["snr_db"]), int(r["steps_max"]), r["recipe"]) for r in _rows(name)}
+        wanted = {
+            (i["path"], float(i["snr_db"]), int(i["steps_max"]), i["recipe"])
+            for i in INDEX
+            if i["algo"] == "rmaddpg"
+            and i["recipe"] in recipes
+            and (float(i["snr_db"]), int(i["steps_max"])) in points
+        }
+        assert wanted and wanted <= drawn, (name, sorted(wanted - drawn)[:5])
