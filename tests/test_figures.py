@@ -14,6 +14,11 @@ FIGURES = ROOT / "docs" / "figures"
 HEURISTICS = ("hc-mmse", "hc-2phase", "hc-search")
 LEARNED = ("rmaddpg", "rmaddpg-nocontext")
 INDEX = list(csv.DictReader((ROOT / "runs" / "zoo" / "index.csv").open()))
+#: Each figure's points (snr_db, steps_max).
+POINTS = {
+    "fig1.csv": sorted((snr, 45) for snr in FIG1_SNRS),
+    "fig2.csv": sorted((0.0, steps) for steps in FIG2_STEPS),
+}
 
 
 def _rows(name: str) -> list[dict[str, str]]:
@@ -21,13 +26,7 @@ def _rows(name: str) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
-@pytest.mark.parametrize(
-    "name, points",
-    [
-        ("fig1.csv", [(snr, 45) for snr in FIG1_SNRS]),
-        ("fig2.csv", [(0.0, steps) for steps in FIG2_STEPS]),
-    ],
-)
+@pytest.mark.parametrize("name, points", POINTS.items())
 def test_figure_csv_has_every_scheme_at_every_point(name: str, points: list[tuple[float, int]]) -> None:
     rows = _rows(name)
     assert rows and list(rows[0]) == list(CURVES_CSV_FIELDS)
@@ -74,11 +73,7 @@ def test_the_figures_hold_every_model_of_the_drawn_recipes_at_their_points() -> 
     that figure's CSV (the redraw after the SNR-conditioned agent, issue 10)."""
     recipes = _drawn_recipes()
     assert "default" in recipes and "snr-conditioned" in recipes, recipes
-    figures = {
-        "fig1.csv": {(snr, 45) for snr in FIG1_SNRS},
-        "fig2.csv": {(0.0, steps) for steps in FIG2_STEPS},
-    }
-    for name, points in figures.items():
+    for name, points in POINTS.items():
         drawn = {(r["spec"], float(r["snr_db"]), int(r["steps_max"]), r["recipe"]) for r in _rows(name)}
         wanted = {
             (i["path"], float(i["snr_db"]), int(i["steps_max"]), i["recipe"])
