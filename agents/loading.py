@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -42,16 +43,49 @@ if TYPE_CHECKING:
 RMADDPG_POLICY_MODULE = "agents.rmaddpg.policies"
 
 
+#: Rows per forward call of the actors in :class:`RMADDPGBatchedPolicy` (a multiple of 16).
+BLOCK_ROWS = 1024
+
+
+def row_blocks(n: int, block: int | None) -> list[slice]:
+    """Consecutive slices covering rows ``0 … n-1``, ``block`` rows each (one slice when ``block`` is None
+    or ``n ≤ block``); a remainder of at most 16 rows joins the block before it.
+
+    Why: one actor step over all running episodes at once streams arrays of up to 65536 × 192 floats (the
+    GRU's gates) through memory several times; blocks of a thousand rows stay in the cache (measured in
+    docs/rmaddpg.md, "Speed"). A row's result does not depend on the rows that share its call: MKL's
+    products and torch's pointwise kernels compute a row alike whatever the number of rows, except in
+    calls of one or two rows (another kernel), which the merged remainder avoids (tested: identical
+    episodes with and without blocks).
+
+    :param n: rows. :param block: rows per block (a positive multiple of 16), or None.
+    """
+    if block is not None and (block <= 0 or block % 16):
+        raise ValueError(f"block must be a positive multiple of 16, got {block}")
+    if block is None or n <= block:
+        return [slice(0, n)]
+    starts = list(range(0, n, block))
+    if n - starts[-1] <= 16:
+        starts.pop()
+    return [slice(a, b) for a, b in zip(starts, [*starts[1:], n], strict=True)]
+
+
 class RMADDPGBatchedPolicy:
     """The guide and scout of an :class:`~agents.rmaddpg.policies.RMADDPGPolicy` as separate agents.
 
     :param policy: the trained policy (its online actors are used; the critic is not).
     :param name: name reported by the evaluator.
+    :param block_rows: rows per forward call (:func:`row_blocks`; None: all running episodes in one call);
+        the episodes played are the same either way.
     """
 
-    def __init__(self, policy: RMADDPGPolicy, name: str = "rmaddpg") -> None:
+    def __init__(
+        self, policy: RMADDPGPolicy, name: str = "rmaddpg", block_rows: int | None = BLOCK_ROWS
+    ) -> None:
+        row_blocks(0, block_rows)  # validates block_rows
         self.policy = policy
         self.name = name
+        self.block_rows = block_rows
         self.device = policy.device
         self._b1 = torch.zeros((0, policy.gru_size), device=self.device)
         self._b2 = torch.zeros((0, policy.gru_size), device=self.device)
@@ -95,9 +129,11 @@ class RMADDPGBatchedPolicy:
     def guide(self, obs: GuideObservation) -> np.ndarray:
         """π_θ1: complex messages ``(n,)`` (|m| ≤ 1) from o₁ = (p, g) and the guide's memory b₁."""
         snr = self._snr(obs.snr_db, obs.px.shape[0])
+        x = self._tensor([obs.px, obs.py, obs.gx, obs.gy])
         with torch.inference_mode():
-            m, self._b1 = self.policy.guide(
-                self._tensor([obs.px, obs.py, obs.gx, obs.gy]), self._b1, snr_db=snr
+            m, self._b1 = self._blocked(
+                lambda s: self.policy.guide(x[s], self._b1[s], snr_db=None if snr is None else snr[s]),
+                x.shape[0],
             )
         m64 = m.cpu().numpy().astype(np.float64)
         return m64[:, 0] + 1j * m64[:, 1]
@@ -108,8 +144,26 @@ class RMADDPGBatchedPolicy:
         scout_obs = self._tensor([obs.px, obs.py, np.asarray(obs.xi, dtype=np.float64)])
         snr = self._snr(obs.snr_db, obs.px.shape[0])
         with torch.inference_mode():
-            a, self._b2 = self.policy.scout(mhat, scout_obs, self._b2, snr_db=snr)
+            a, self._b2 = self._blocked(
+                lambda s: self.policy.scout(
+                    mhat[s],
+                    scout_obs[s],
+                    self._b2[s],
+                    snr_db=None if snr is None else snr[s],
+                ),
+                mhat.shape[0],
+            )
         return self._k * a.cpu().numpy().astype(np.float64)
+
+    def _blocked(
+        self, step: Callable[[slice], tuple[torch.Tensor, torch.Tensor]], n: int
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """One actor step over ``n`` rows, block by block (:func:`row_blocks`): the outputs and memories
+        of the blocks, concatenated. :param step: the actor on one block of rows. :param n: rows."""
+        parts = [step(s) for s in row_blocks(n, self.block_rows)]
+        if len(parts) == 1:
+            return parts[0]
+        return torch.cat([p[0] for p in parts]), torch.cat([p[1] for p in parts])
 
     def keep(self, mask: np.ndarray) -> None:
         """Drop the memories of the episodes that ended. :param mask: ``(n,)`` True for the ones kept."""

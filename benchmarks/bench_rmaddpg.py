@@ -14,7 +14,10 @@ machine's speed (:func:`calibration_s` of ``bench_eval.py``):
 * ``env steps/s`` — :class:`~effcomm.envs.vec_env.GuideScoutVecEnv` (32 episodes) with random actions;
 * ``rollout steps/s`` — R-MADDPG's data collection (joint actor + critic memory + replay insert);
 * with ``--eval-episodes N`` (0 to skip): evaluating a checkpoint decentrally on N episodes against
-  HC (2 Phase) on the same episodes (``effcomm eval``'s evaluator, ``--workers`` processes).
+  HC (2 Phase) on the same episodes (``effcomm eval``'s evaluator, ``--workers`` processes; with
+  ``--workers 1`` also the checkpoint with its actors run in one call a step instead of row blocks),
+  and a floor: the time the two actors' matrix products alone take for the checkpoint's episode steps
+  (:func:`actor_products_s`), to set against the issue's target (≤ 5× HC (2 Phase)).
 """
 
 from __future__ import annotations
@@ -45,6 +48,29 @@ def best_of(fns: dict[str, Any], repeat: int, calls: int) -> dict[str, float]:
                 fn()
             best[name] = min(best[name], (time.perf_counter() - start) / calls)
     return best
+
+
+def actor_products_s(policy: Any, rows: int = 1024, repeat: int = 5, calls: int = 200) -> float:
+    """Seconds per episode step of the matrix products alone of a checkpoint's two actors (every
+    ``Linear``, the GRU cell's two products and the head, as ``torch.addmm`` on ``rows``-row blocks like
+    the evaluator's), per row: what evaluating a checkpoint costs at least, beyond the game itself.
+
+    :param policy: an ``RMADDPGPolicy``. :param rows: rows per call. :param repeat: rounds (best is kept).
+    :param calls: calls per round.
+    """
+    products = []
+    for net in (policy.guide_net, policy.scout_net):
+        linears = [m for m in net.mlp if isinstance(m, torch.nn.Linear)]
+        products += [(m.weight, m.bias) for m in (*linears, net.head)]
+        products += [(net.gru.weight_ih, net.gru.bias_ih), (net.gru.weight_hh, net.gru.bias_hh)]
+    inputs = [torch.randn(rows, w.shape[1]) for w, _ in products]
+
+    def step() -> None:
+        for (w, b), x in zip(products, inputs, strict=True):
+            torch.addmm(b, x, w.t())
+
+    with torch.inference_mode():
+        return best_of({"products": step}, repeat, calls)["products"] / rows
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -129,16 +155,31 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ckpt = str(args.checkpoint) if args.checkpoint else None
         if ckpt is None:
             raise SystemExit("--eval-episodes needs --checkpoint")
-        timing = {}
-        for spec in ("hc-2phase", ckpt, "hc-2phase", ckpt):
-            r = failure_probability(spec, config, args.eval_episodes, seed=1, workers=args.workers)
-            timing[spec] = min(timing.get(spec, float("inf")), r.seconds)
+        from agents.loading import RMADDPGBatchedPolicy, load_rmaddpg
+
+        policy = load_rmaddpg(ckpt).policy
+        policy.set_training_mode(False)
+        specs: dict[str, Any] = {"hc-2phase": "hc-2phase", ckpt: ckpt}
+        if args.workers == 1:  # the evaluator's workers build their policy from a spec: objects need 1
+            specs[f"{ckpt}, one call a step"] = RMADDPGBatchedPolicy(policy, block_rows=None)
+        timing: dict[str, float] = {}
+        row_steps = 0.0
+        for _ in range(2):
+            for name, spec in specs.items():
+                r = failure_probability(spec, config, args.eval_episodes, seed=1, workers=args.workers)
+                timing[name] = min(timing.get(name, float("inf")), r.seconds)
+                if name == ckpt:
+                    row_steps = r.episodes * r.mean_steps
+        floor = row_steps * actor_products_s(policy) / args.workers
         results["eval_seconds"] = timing
         results["eval_ratio"] = timing[ckpt] / timing["hc-2phase"]
+        results["eval_products_floor_s"] = floor
         print(f"evaluation of {args.eval_episodes} episodes, {args.workers} workers, best of 2:")
-        for spec, seconds in timing.items():
-            print(f"  {spec:<50}{seconds:>12.2f} s")
+        for name, seconds in timing.items():
+            print(f"  {name:<50}{seconds:>12.2f} s")
+        print(f"  {'the actors matrix products alone (a floor)':<50}{floor:>12.2f} s")
         print(f"  {'ratio checkpoint / HC (2 Phase)':<50}{results['eval_ratio']:>12.2f}")
+        print(f"  {'ratio products alone / HC (2 Phase)':<50}{floor / timing['hc-2phase']:>12.2f}")
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
     return results
