@@ -33,6 +33,7 @@ curves-quick: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check effcomm agents tests benchmarks; r=$$?; \
 	$(BIN)/mypy effcomm agents benchmarks/bench_eval.py benchmarks/bench_search_kernel.py \
+		benchmarks/bench_rmaddpg.py benchmarks/bench_curves_floor.py \
 		benchmarks/ablation_search.py || r=1; exit $$r
 
 bench: $(STAMP)

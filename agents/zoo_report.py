@@ -15,23 +15,17 @@ must not be judged on it: ``--stream-offset`` picks another stream for such rows
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from agents.train import HELDOUT_STREAM_OFFSET, PROJECT_ROOT
+from effcomm.curves import ZooRow, read_zoo_index
 
 INDEX = PROJECT_ROOT / "runs" / "zoo" / "index.csv"
 #: Index ``algo`` → the learner's name in folder READMEs.
 ALGO_TITLES = {"rmaddpg": "R-MADDPG", "recurrentppo": "RecurrentPPO (sb3-contrib)"}
-
-
-def index_rows(path: Path = INDEX) -> list[dict[str, str]]:
-    """The zoo index's rows. :param path: the CSV."""
-    with path.open() as handle:
-        return list(csv.DictReader(handle))
 
 
 def saved_result(model: Path, stream: int, episodes: int, config: Any) -> dict[str, Any] | None:
@@ -57,30 +51,29 @@ def saved_result(model: Path, stream: int, episodes: int, config: Any) -> dict[s
     return data if same_point and data["seed"] == stream and data["episodes"] == episodes else None
 
 
-def compare(row: dict[str, str], episodes: int, offset: int, recompute: bool, workers: int) -> dict[str, Any]:
+def compare(row: ZooRow, episodes: int, offset: int, recompute: bool, workers: int) -> dict[str, Any]:
     """One model against HC (2 Phase) on the held-out episodes of its row.
 
-    :param row: an index row. :param episodes: held-out episodes. :param offset: stream offset.
-    :param recompute: evaluate even where ``final_eval.json`` has the result. :param workers: processes.
+    :param row: an index row (:func:`effcomm.curves.read_zoo_index`). :param episodes: held-out episodes.
+    :param offset: stream offset. :param recompute: evaluate even where ``final_eval.json`` has the
+        result. :param workers: processes.
     """
     from effcomm.envs.config import GuideScoutConfig
     from effcomm.evaluation import failure_probability
 
-    model = PROJECT_ROOT / row["path"]
-    config = GuideScoutConfig(
-        snr_db=float(row["snr_db"]), steps_max=int(row["steps_max"]), context=row["context"] == "true"
-    )
-    stream = int(row["seed"]) + offset
+    model = Path(row.path)
+    config = GuideScoutConfig(snr_db=row.snr_db, steps_max=row.steps_max, context=row.context)
+    stream = row.seed + offset
     mine = None if recompute else saved_result(model, stream, episodes, config)
     if mine is None:
         mine = failure_probability(str(model), config, episodes, stream, workers=workers).to_dict()
     hc = failure_probability("hc-2phase", config, episodes, stream, workers=workers).to_dict()
     return {
-        "path": row["path"],
-        "algo": row["algo"],
-        "recipe": row.get("recipe", ""),
-        "kind": row["kind"],
-        "seed": int(row["seed"]),
+        "path": row.listed,
+        "algo": row.algo,
+        "recipe": row.recipe,
+        "kind": row.kind,
+        "seed": row.seed,
         "snr_db": config.snr_db,
         "steps_max": config.steps_max,
         "context": config.context,
@@ -214,12 +207,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--readmes", action="store_true", help="write each final model's folder README")
     args = parser.parse_args(argv)
     try:
-        rows = index_rows()
+        rows = read_zoo_index(INDEX, recipes=None, algos=None)
         if args.paths:
-            unknown = sorted(set(args.paths) - {r["path"] for r in rows})
+            unknown = sorted(set(args.paths) - {r.listed for r in rows})
             if unknown:
                 raise ValueError(f"not in runs/zoo/index.csv: {', '.join(unknown)}")
-            rows = [r for r in rows if r["path"] in args.paths]
+            rows = [r for r in rows if r.listed in args.paths]
         if args.episodes < 1 or args.workers < 1:
             raise ValueError("--episodes and --workers must be >= 1")
         results = []
@@ -230,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.readmes:
             from effcomm.io import atomic_write_text
 
-            finals = sorted({r["path"] for r in rows if r["kind"] == "final"})
+            finals = sorted({r.listed for r in rows if r.kind == "final"})
             for path in finals:
                 folder = (PROJECT_ROOT / path).parent
                 mine = [r for r in results if r["path"] == path]

@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     env_step = best_of({"env": lambda: venv.step(actions[next(counter) % 256])}, args.repeat, 200)["env"]
 
     default = yaml.safe_load(HYPERPARAMS.read_text())["default"]
-    variants = {
+    variants: dict[str, dict[str, Any]] = {
         "rmaddpg_paper": {"policy_delay": 1, "policy_kwargs": {"optimizer_kwargs": {}}},
         "rmaddpg_default": {"policy_delay": int(default.get("policy_delay", 1))},
     }

@@ -86,6 +86,7 @@ class ZooRow:
     :param seed: the training seed.
     :param kind: ``final`` or ``selected`` snapshot.
     :param recipe: the training recipe (``default``, ``paper``, …).
+    :param listed: the checkpoint's path as the index writes it (relative to the project root).
     """
 
     path: str
@@ -96,6 +97,7 @@ class ZooRow:
     seed: int
     kind: str
     recipe: str
+    listed: str = ""
 
     @property
     def scheme(self) -> str:
@@ -235,6 +237,7 @@ def read_zoo_index(
                 seed=seed,
                 kind=values["kind"],
                 recipe=values["recipe"],
+                listed=values["path"],
             )
         )
     for what, wanted, seen in (("recipe", recipes, seen_recipes), ("algo", algos, seen_algos)):
