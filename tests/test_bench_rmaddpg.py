@@ -56,9 +56,12 @@ def test_curves_floor_counts_each_learned_evaluation_once(tmp_path: Path) -> Non
             writer = csv.writer(fh)
             writer.writerow(fields)
             writer.writerows(rows)
-    result = bench_curves_floor.main(["--figures", str(tmp_path), "--workers", "2", "--repeat", "1"])
+    result = bench_curves_floor.main(
+        ["--figures", str(tmp_path), "--workers", "2", "--repeat", "1", "--episodes", "2048"]
+    )
     assert result["checkpoint_evaluations"] == 3 and result["heuristic_evaluations"] == 1
     assert result["episode_steps"] == 1000 * (18.0 + 20.0 + 18.5)
     assert result["heuristic_minutes_when_made"] == 2.5 / 60
-    expected = result["episode_steps"] * result["products_us_per_step"] * 1e-6 / 2 / 60
+    per_step = result["products_us_per_step"] + result["game_us_per_step"]
+    expected = result["episode_steps"] * per_step * 1e-6 / 2 / 60
     assert abs(result["floor_minutes"] - expected) < 1e-9 * expected
