@@ -50,14 +50,17 @@ def best_of(fns: dict[str, Any], repeat: int, calls: int) -> dict[str, float]:
     return best
 
 
-def actor_products_s(policy: Any, rows: int = 1024, repeat: int = 5, calls: int = 200) -> float:
+def actor_products_s(policy: Any, rows: int | None = None, repeat: int = 5, calls: int = 200) -> float:
     """Seconds per episode step of the matrix products alone of a checkpoint's two actors (every
     ``Linear``, the GRU cell's two products and the head, as ``torch.addmm`` on ``rows``-row blocks like
     the evaluator's), per row: what evaluating a checkpoint costs at least, beyond the game itself.
 
-    :param policy: an ``RMADDPGPolicy``. :param rows: rows per call. :param repeat: rounds (best is kept).
-    :param calls: calls per round.
+    :param policy: an ``RMADDPGPolicy``. :param rows: rows per call (default: the evaluator's block,
+        ``agents.loading.BLOCK_ROWS``). :param repeat: rounds (best is kept). :param calls: calls per round.
     """
+    from agents.loading import BLOCK_ROWS
+
+    rows = BLOCK_ROWS if rows is None else rows
     products = []
     for net in (policy.guide_net, policy.scout_net):
         linears = [m for m in net.mlp if isinstance(m, torch.nn.Linear)]
