@@ -11,6 +11,11 @@ machine's speed (:func:`calibration_s` of ``bench_eval.py``):
   (actors every update, Adam's per-tensor loop: ``policy_delay=1``, ``optimizer_kwargs={}``) and with the
   default recipe's settings (``agents/hyperparams/rmaddpg.yml``: fused Adam, its ``policy_delay``);
   the ratios to TD3 are the target of issue 9 (≤ 1.5×);
+* ``its matrix products alone`` — a floor of each update: the matrix products alone (every ``mm`` and
+  ``addmm`` that two consecutive updates dispatch, forward and backward, recorded by
+  :func:`update_products`) replayed on random tensors of the same shapes and strides
+  (:func:`replay_products`, interleaved rounds), per update, with their Gflop/s, and the products and
+  torch operations an update dispatches;
 * ``env steps/s`` — :class:`~effcomm.envs.vec_env.GuideScoutVecEnv` (32 episodes) with random actions;
 * ``rollout steps/s`` — R-MADDPG's data collection (joint actor + critic memory + replay insert);
 * with ``--eval-episodes N`` (0 to skip): evaluating a checkpoint decentrally on N episodes against
@@ -31,6 +36,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from torch.utils._python_dispatch import TorchDispatchMode
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_eval import calibration_s  # noqa: E402
@@ -74,6 +80,49 @@ def actor_products_s(policy: Any, rows: int | None = None, repeat: int = 5, call
 
     with torch.inference_mode():
         return best_of({"products": step}, repeat, calls)["products"] / rows
+
+
+class _Recorder(TorchDispatchMode):
+    """Records the matrix products (``aten.mm``, ``aten.addmm``) and counts every op dispatched."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.products: list[tuple[Any, list[tuple[tuple[int, ...], tuple[int, ...]]]]] = []
+        self.ops = 0
+
+    def __torch_dispatch__(self, func: Any, types: Any, args: Any = (), kwargs: Any = None) -> Any:
+        self.ops += 1
+        if func in (torch.ops.aten.mm.default, torch.ops.aten.addmm.default):
+            self.products.append((func, [(tuple(a.shape), tuple(a.stride())) for a in args[:3]]))
+        return func(*args, **(kwargs or {}))
+
+
+def update_products(update: Any, calls: int = 2) -> tuple[list[Any], int]:
+    """The matrix products of ``calls`` calls of ``update`` (shapes and strides) and how many torch ops
+    they dispatched. :param update: a callable doing one gradient update. :param calls: updates recorded
+    (2: TD3 and the default recipe update their actors every second update)."""
+    recorder = _Recorder()
+    with recorder:
+        for _ in range(calls):
+            update()
+    return recorder.products, recorder.ops
+
+
+def replay_products(products: list[Any]) -> tuple[Any, float]:
+    """A callable running the recorded products on random tensors of their shapes and strides, and
+    their floating-point operations. :param products: from :func:`update_products`."""
+    replay, flop = [], 0.0
+    for func, specs in products:
+        tensors = [torch.empty_strided(shape, stride).normal_() for shape, stride in specs]
+        replay.append((func, tensors))
+        a, b = specs[-2][0], specs[-1][0]
+        flop += 2.0 * a[0] * a[1] * b[1]
+
+    def run() -> None:
+        for func, tensors in replay:
+            func(*tensors)
+
+    return run, flop
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -136,6 +185,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for name, model in models.items():
         fns[name] = lambda model=model: model.train(1, bs)
     update = best_of(fns, args.repeat, args.updates)
+    replays, floors = {}, {}
+    for name, fn in fns.items():
+        products, ops = update_products(fn, calls=2)
+        replays[name], flop = replay_products(products)
+        floors[name] = {"flop": flop / 2, "products": len(products) / 2, "ops": ops / 2}
+    for name, seconds in best_of(replays, args.repeat, args.updates).items():  # interleaved, as above
+        floors[name].update(ms=1e3 * seconds / 2, gflops=floors[name]["flop"] * 2 / seconds / 1e9)
     results: dict[str, Any] = {
         "threads": args.threads,
         "batch_size": bs,
@@ -144,6 +200,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "rollout_steps_per_s": rollout_sps,
         "update_ms": {k: 1e3 * v for k, v in update.items()},
         "ratio_to_td3": {k: update[k] / update["td3"] for k in models},
+        "update_products": floors,
     }
     print(f"torch threads {args.threads}, batch {bs}, {n} parallel episodes; calibration {calibration}")
     print(f"{'env steps/s (GuideScoutVecEnv, random actions)':<52}{n / env_step:>12,.0f}")
@@ -151,6 +208,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(f"{'one update, ms (best of interleaved rounds)':<52}{'ms':>12}{'÷ TD3':>10}")
     for name, seconds in update.items():
         print(f"  {name:<50}{1e3 * seconds:>12.2f}{seconds / update['td3']:>10.2f}")
+    heads = f"{'ms':>12}{'÷ TD3':>10}{'Gflop/s':>10}{'products':>10}{'ops':>8}"
+    print(f"{'its matrix products alone (a floor)':<52}{heads}")
+    for name, f in floors.items():
+        ratio = f["ms"] / (1e3 * update["td3"])
+        cols = f"{f['ms']:>12.2f}{ratio:>10.2f}{f['gflops']:>10.1f}{f['products']:>10.1f}{f['ops']:>8.0f}"
+        print(f"  {name:<50}{cols}")
 
     if args.eval_episodes > 0:
         from effcomm.evaluation import failure_probability

@@ -21,6 +21,33 @@ def test_rmaddpg_benchmark_reports_updates_and_ratios(tmp_path: Path) -> None:
     assert set(data["update_ms"]) == {"td3", "rmaddpg_paper", "rmaddpg_default"}
     assert all(v > 0 for v in data["ratio_to_td3"].values())
     assert set(data["calibration"]) == {"compute", "fresh_memory"}
+    floors = data["update_products"]
+    assert set(floors) == set(data["update_ms"])
+    for name, floor in floors.items():  # the products of an update, replayed alone, cost less than it
+        assert 0 < floor["ms"] < data["update_ms"][name] and floor["gflops"] > 0
+        assert 0 < floor["products"] < floor["ops"]
+    # R-MADDPG's actors and critic are GRU networks: more products an update than TD3's MLPs
+    assert floors["rmaddpg_paper"]["products"] > floors["td3"]["products"]
+
+
+def test_update_products_records_the_backward_too() -> None:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import bench_rmaddpg
+    import torch
+
+    w = torch.randn(3, 5, requires_grad=True)
+    x = torch.randn(7, 5)
+
+    def update() -> None:
+        torch.nn.functional.linear(x, w).square().sum().backward()
+
+    products, ops = bench_rmaddpg.update_products(update, calls=1)
+    shapes = [[shape for shape, _ in specs] for _, specs in products]
+    assert shapes == [[(7, 5), (5, 3)], [(3, 7), (7, 5)]]  # forward x·wᵀ, backward gradᵀ·x
+    assert ops > len(products)
+    run, flop = bench_rmaddpg.replay_products(products)
+    run()
+    assert flop == 2.0 * (7 * 5 * 3 + 3 * 7 * 5)
 
 
 def test_rmaddpg_benchmark_times_a_checkpoint_evaluation_and_its_floor(tmp_path: Path) -> None:
