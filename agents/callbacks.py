@@ -50,6 +50,39 @@ def append_csv_row(path: Path, row: dict[str, Any]) -> None:
         writer.writerow(row)
 
 
+def set_aside_rows_after(path: Path, timesteps: int) -> int:
+    """Move the rows of the evaluations CSV at ``path`` made after ``timesteps`` to
+    ``<stem>_abandoned.csv`` beside it (appended; both files written atomically); return how many moved.
+
+    A run resumed from a checkpoint older than its last evaluation repeats those timesteps: the rows of the
+    abandoned continuation are kept, apart, so ``evaluations.csv`` is one trajectory.
+
+    :param path: the ``evaluations.csv``. :param timesteps: the resumed checkpoint's ``num_timesteps``.
+    """
+    if not path.exists():
+        return 0
+    with path.open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        fields, rows = list(reader.fieldnames or []), list(reader)
+    later = [row for row in rows if int(row["timesteps"]) > timesteps]
+    if not later:
+        return 0
+    aside = path.with_name(f"{path.stem}_abandoned.csv")
+    previous = aside.read_text() if aside.exists() else ""
+
+    def text(header: bool, chosen: list[dict[str, str]]) -> str:
+        out = io.StringIO()
+        writer = csv.DictWriter(out, fieldnames=fields, lineterminator="\r\n")
+        if header:
+            writer.writeheader()
+        writer.writerows(chosen)
+        return out.getvalue()
+
+    atomic_write_text(aside, previous + text(not previous, later))
+    atomic_write_text(path, text(True, [row for row in rows if int(row["timesteps"]) <= timesteps]))
+    return len(later)
+
+
 class AtomicCheckpointCallback(CheckpointCallback):
     """SB3's :class:`CheckpointCallback`, writing each checkpoint atomically (temp file + rename)."""
 

@@ -34,6 +34,8 @@ EVAL_STREAM_OFFSET = 2_000_000
 HELDOUT_STREAM_OFFSET = 3_000_000
 #: Seed offset of the warm start's own episode generator.
 WARM_START_SEED_OFFSET = 4_000_000
+# What a run resumed in its own folder keeps of each earlier leg's config.yml (under ``earlier``).
+EARLIER_KEYS = ("started", "command", "commit", "dirty", "resume", "train_stream_start")
 # An interrupted warm start leaves its resumable state here, in the run folder (`--resume` continues it).
 WARM_START_CHECKPOINT = "warm_start_checkpoint.pt"
 HYPERPARAMS = Path(__file__).with_name("hyperparams") / "rmaddpg.yml"
@@ -429,6 +431,20 @@ def run(args: argparse.Namespace) -> int:
         )
     run_dir.mkdir(parents=True, exist_ok=True)
     model.tensorboard_log = str(run_dir)
+    earlier: list[Any] = []
+    if args.resume is not None and (run_dir / "config.yml").exists():  # resumed in its own folder
+        from agents.callbacks import set_aside_rows_after
+
+        before = yaml.safe_load((run_dir / "config.yml").read_text()) or {}
+        earlier = [*before.pop("earlier", []), {k: before.get(k) for k in EARLIER_KEYS}]
+        if not warm_resume:
+            moved = set_aside_rows_after(run_dir / "evaluations.csv", model.num_timesteps)
+            if moved:
+                print(
+                    f"{moved} evaluation(s) after the checkpoint's {model.num_timesteps} timesteps "
+                    f"moved to evaluations_abandoned.csv",
+                    file=sys.stderr,
+                )
     record: dict[str, Any] = {
         "algo": "rmaddpg",
         "env_id": env_id,
@@ -453,6 +469,8 @@ def run(args: argparse.Namespace) -> int:
         },
         "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
+    if earlier:
+        record["earlier"] = earlier  # the interrupted legs of this run, oldest first
     atomic_write_text(run_dir / "config.yml", yaml.safe_dump(record, sort_keys=False))
 
     eval_freq = max(int(params["eval_freq"]) // n_envs, 1) if params["eval_freq"] else 0

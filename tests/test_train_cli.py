@@ -200,3 +200,24 @@ def test_bad_init_from_is_refused_before_anything_is_written(
     assert not (tmp_path / "b").exists()
     with pytest.raises(ValueError, match="not found"):
         train.run(small_args(tmp_path / "b", "--init-from", str(tmp_path / "missing.zip")))
+
+
+def test_resume_in_its_own_folder_keeps_one_trajectory_and_the_earlier_record(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    assert train.run(small_args(tmp_path, "final_eval_episodes=0", "--run-dir", str(run_dir))) == 0
+    first = (run_dir / "evaluations.csv").read_text().splitlines()
+    assert [line.split(",")[0] for line in first[1:]] == ["480", "960"]
+    checkpoint = run_dir / "checkpoints" / "rmaddpg_480_steps.zip"
+    # as if the machine had stopped after the evaluation at 960: go on from the checkpoint at 480
+    resumed = small_args(
+        tmp_path, "final_eval_episodes=0", "--run-dir", str(run_dir), "--resume", str(checkpoint)
+    )
+    assert train.run(resumed) == 0
+    rows = (run_dir / "evaluations.csv").read_text().splitlines()
+    assert rows[:2] == first[:2] and [line.split(",")[0] for line in rows[1:]] == ["480", "960"]
+    assert rows[2] != first[2]  # the new leg's own evaluation at 960 (a refilled buffer, another stream)
+    assert (run_dir / "evaluations_abandoned.csv").read_text().splitlines() == [first[0], first[2]]
+    record = yaml.safe_load((run_dir / "config.yml").read_text())
+    assert record["resume"].endswith("rmaddpg_480_steps.zip")
+    assert len(record["earlier"]) == 1 and record["earlier"][0]["resume"] is None
+    assert record["earlier"][0]["train_stream_start"] == 0 and record["earlier"][0]["command"]
