@@ -4,7 +4,13 @@ Each transition is the paper's tuple ``(o⁽ᵗ⁾, o⁽ᵗ⁺¹⁾, a⁽ᵗ⁾,
 agents; the observation carries the channel noise ε of its step (so m̂ can be recomputed for any message)
 and the joint action holds what the environment actually applied (the noisy, projected message and the
 noisy, clipped step). The memories are those computed when the transition was collected (the stored,
-possibly stale, hidden states of R-MADDPG — no burn-in or back-propagation through time).
+possibly stale, hidden states of R-MADDPG).
+
+:meth:`RecurrentReplayBuffer.sample` draws single transitions (the paper).
+:meth:`RecurrentReplayBuffer.sample_sequences` draws windows of consecutive steps of one env (R2D2-style
+sequence replay, an option beyond the paper): the memories stored at a window's first step start the
+unroll, ``starts`` marks the steps where a new episode began inside the window (the unroll resets its
+memories there), and the learner replays the window through time (:mod:`agents.rmaddpg.sequences`).
 
 An SNR-conditioned policy's observation space has ``snr_db`` too: the buffer then stores it (and the next
 step's) in two more columns; a space without it gives the same rows as before.
@@ -36,10 +42,12 @@ class RecurrentReplaySamples(NamedTuple):
     next_guide_obs: torch.Tensor
     next_scout_obs: torch.Tensor
     next_noise: torch.Tensor
-    hidden: torch.Tensor  # (B, 3, gru) = (b₁, b₂, h) at t
-    next_hidden: torch.Tensor  # (B, 3, gru) at t+1
+    hidden: torch.Tensor  # (B, 2 + n_critics, gru) = (b₁, b₂, h…) at t
+    next_hidden: torch.Tensor  # (B, 2 + n_critics, gru) at t+1
     snr_db: torch.Tensor | None = None  # (B, 1) the episode's SNR (SNR-conditioned spaces only)
     next_snr_db: torch.Tensor | None = None
+    # Windows (:meth:`RecurrentReplayBuffer.sample_sequences`): every field is (T, B, ·), and
+    starts: torch.Tensor | None = None  # (T, B) 1 where a new episode begins at step t > 0 of the window
 
     @property
     def obs(self) -> dict[str, torch.Tensor]:
@@ -70,6 +78,7 @@ class RecurrentReplayBuffer(BaseBuffer):
     :param optimize_memory_usage: not supported (must be False).
     :param handle_timeout_termination: treat truncation as non-terminal (bootstrap through time-outs).
     :param hidden_size: width of each memory (Table I: 64).
+    :param n_critics: critics whose memories are stored beside b₁ and b₂ (1: the paper; 2: twin critics).
     """
 
     def __init__(
@@ -82,6 +91,7 @@ class RecurrentReplayBuffer(BaseBuffer):
         optimize_memory_usage: bool = False,
         handle_timeout_termination: bool = True,
         hidden_size: int = 64,
+        n_critics: int = 1,
     ) -> None:
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
         if optimize_memory_usage:
@@ -89,6 +99,7 @@ class RecurrentReplayBuffer(BaseBuffer):
         self.buffer_size = max(buffer_size // n_envs, 1)
         self.handle_timeout_termination = handle_timeout_termination
         self.hidden_size = hidden_size
+        self.n_memories = 2 + int(n_critics)
         self.optimize_memory_usage = False
         obs_dims = {key: int(observation_space[key].shape[0]) for key in ("guide", "scout", "noise")}  # type: ignore[index]
         action_dim = int(action_space.shape[0])
@@ -99,11 +110,12 @@ class RecurrentReplayBuffer(BaseBuffer):
             "actions": action_dim,
             "rewards": 1,
             "dones": 1,
+            "ends": 1,  # the episode ended here (terminated or truncated): a window resets after it
             "next_guide_obs": obs_dims["guide"],
             "next_scout_obs": obs_dims["scout"],
             "next_noise": obs_dims["noise"],
-            "hidden": 3 * hidden_size,
-            "next_hidden": 3 * hidden_size,
+            "hidden": self.n_memories * hidden_size,
+            "next_hidden": self.n_memories * hidden_size,
         }
         self.observe_snr = "snr_db" in observation_space.spaces
         if self.observe_snr:
@@ -136,8 +148,8 @@ class RecurrentReplayBuffer(BaseBuffer):
         :param reward: ``(n_envs,)``.
         :param done: ``(n_envs,)`` episode ended (terminated or truncated).
         :param infos: per-env infos (``TimeLimit.truncated`` marks time-outs).
-        :param hidden: ``(n_envs, 3, gru)`` memories (b₁, b₂, h) at t.
-        :param next_hidden: ``(n_envs, 3, gru)`` memories at t+1.
+        :param hidden: ``(n_envs, 2 + n_critics, gru)`` memories (b₁, b₂, h…) at t (or flattened).
+        :param next_hidden: the memories at t+1, the same way.
         """
         row = self.data[self.pos]
         s = self.slices
@@ -147,6 +159,7 @@ class RecurrentReplayBuffer(BaseBuffer):
         row[:, s["actions"]] = action
         row[:, s["rewards"]] = np.asarray(reward).reshape(-1, 1)
         done = np.asarray(done, dtype=np.float32)
+        row[:, s["ends"]] = done.reshape(-1, 1)
         if self.handle_timeout_termination:
             timeout = np.array([info.get("TimeLimit.truncated", False) for info in infos], dtype=np.float32)
             done = done * (1.0 - timeout)
@@ -175,14 +188,44 @@ class RecurrentReplayBuffer(BaseBuffer):
         flat = np.random.randint(0, upper * self.n_envs, size=batch_size)  # noqa: NPY002
         return self._get_samples(flat)
 
+    def sample_sequences(self, n_windows: int, length: int) -> RecurrentReplaySamples:
+        """Uniformly sample ``n_windows`` windows of ``length`` consecutive steps of one env each.
+
+        A window never crosses the write position (the seam between the newest and the oldest steps);
+        it may span episodes (``starts`` marks where a new one begins). numpy's global RNG, as
+        :meth:`sample`.
+
+        :param n_windows: B, windows per mini-batch. :param length: T, steps per window.
+        :return: fields ``(T, B, ·)`` (``rewards``, ``dones``, ``starts``: ``(T, B)``); ``hidden`` holds
+            the memories stored at each step, of which the learner uses the first.
+        :raises ValueError: fewer than ``length`` steps stored per env.
+        """
+        stored = self.buffer_size if self.full else self.pos
+        if stored < length:
+            raise ValueError(f"the buffer holds {stored} steps per env, fewer than a window ({length})")
+        first = np.random.randint(0, stored - length + 1, size=n_windows)  # noqa: NPY002
+        env = np.random.randint(0, self.n_envs, size=n_windows)  # noqa: NPY002
+        oldest = self.pos if self.full else 0  # logical step 0: the oldest one stored
+        steps = (oldest + first[None, :] + np.arange(length)[:, None]) % self.buffer_size  # (T, B)
+        samples = self._get_samples((steps * self.n_envs + env[None, :]).reshape(-1))
+        fields: dict[str, torch.Tensor | None] = {
+            name: None if value is None else value.reshape(length, n_windows, *value.shape[1:])
+            for name, value in samples._asdict().items()
+        }
+        ends = torch.from_numpy(self.data[steps, env[None, :], self.slices["ends"].start]).to(self.device)
+        fields["starts"] = torch.cat((torch.zeros_like(ends[:1]), ends[:-1]), dim=0)
+        return RecurrentReplaySamples(**fields)  # type: ignore[arg-type]
+
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> RecurrentReplaySamples:  # type: ignore[override]
         block = torch.from_numpy(self.data.reshape(-1, self.row_size)[batch_inds]).to(self.device)
         fields = {}
         for name, sl in self.slices.items():
+            if name == "ends":
+                continue
             value = block[:, sl]
             if name in ("rewards", "dones"):
                 value = value[:, 0]
             elif name in ("hidden", "next_hidden"):
-                value = value.reshape(-1, 3, self.hidden_size)
+                value = value.reshape(-1, self.n_memories, self.hidden_size)
             fields[name] = value
         return RecurrentReplaySamples(**fields)

@@ -13,7 +13,9 @@ activations, followed by a linear head; the actors' heads end in ``tanh``.
   ``context=False`` ξ is not an input (the paper's ablation). Its tanh output is ``a/k``, i.e. the step
   ``a ∈ [−k, k]²`` in units of k (the env's action convention).
 * Critic Q_φ(s, m, a, h) (Eq. 12): the full state (p, g, the same displacement features, ξ) and both
-  agents' actions, with its own GRU memory h.
+  agents' actions, with its own GRU memory h. With ``n_critics=2`` (TD3's clipped double-Q, an option
+  beyond the paper) a second critic of the same shape reads the same input; h is then both critics'
+  memories side by side, ``(n, 2·gru_size)``.
 * SNR-conditioned variant: when the observation space has ``"snr_db"`` (``GuideScoutConfig.observe_snr``),
   the episode's SNR, divided by :data:`SNR_SCALE`, is one more input of the guide, the scout and the
   critic (a system parameter both ends may know; the scout still never sees g or z). Checkpoints whose
@@ -92,7 +94,7 @@ def square_to_disk(u: torch.Tensor) -> torch.Tensor:
 
 
 class Hidden(NamedTuple):
-    """Memories of one step: guide b₁, scout b₂, critic h, each ``(n, gru_size)``."""
+    """Memories of one step: guide b₁, scout b₂ ``(n, gru_size)``, critic h ``(n, n_critics·gru_size)``."""
 
     b1: torch.Tensor
     b2: torch.Tensor
@@ -118,6 +120,8 @@ class RMADDPGPolicy(BasePolicy):
         (:class:`~effcomm.torch_channel.ChannelLayer` ``gradient=False``): the guide then learns only from
         the critic's direct dependence on m (the joint action), and a warm start through the unrolled game
         does not train it at all.
+    :param n_critics: 1 (the paper) or 2 (TD3's clipped double-Q: Eq. 12's target takes the smaller of
+        the two target critics' values, both critics regress on it, the actors follow the first).
     :param net_arch: feed-forward widths before each GRU cell (Table I: ``[64, 64]``).
     :param gru_size: GRU cell width (Table I: 64).
     :param negative_slope: leaky-ReLU slope.
@@ -141,6 +145,7 @@ class RMADDPGPolicy(BasePolicy):
         context: bool = True,
         critic_mhat: bool = False,
         channel_gradient: bool = True,
+        n_critics: int = 1,
         net_arch: list[int] | tuple[int, ...] = (64, 64),
         gru_size: int = 64,
         negative_slope: float = 0.01,
@@ -171,6 +176,9 @@ class RMADDPGPolicy(BasePolicy):
         if not isinstance(channel_gradient, bool):
             raise ValueError(f"channel_gradient must be true or false, got {channel_gradient!r}")
         self.channel_gradient = channel_gradient
+        if n_critics not in (1, 2) or isinstance(n_critics, bool):
+            raise ValueError(f"n_critics must be 1 (the paper) or 2 (clipped double-Q), got {n_critics!r}")
+        self.n_critics = int(n_critics)
         self.net_arch = tuple(int(w) for w in net_arch)
         self.gru_size = int(gru_size)
         self.negative_slope = float(negative_slope)
@@ -203,6 +211,9 @@ class RMADDPGPolicy(BasePolicy):
         self.guide_target = net(guide_in, 2, True)
         self.scout_target = net(scout_in, 2, True)
         self.critic_target = net(critic_in, 1, False)
+        if self.n_critics == 2:
+            self.critic_net_2 = net(critic_in, 1, False)
+            self.critic_target_2 = net(critic_in, 1, False)
         for online, target in self.target_pairs():
             target.load_state_dict(online.state_dict())
             target.requires_grad_(False)
@@ -215,15 +226,23 @@ class RMADDPGPolicy(BasePolicy):
             actor_params, lr=lr_schedule(1), **self.optimizer_kwargs
         )
         self.critic_optimizer = self.optimizer_class(  # type: ignore[call-arg]
-            self.critic_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+            [q for net in self.critics() for q in net.parameters()],
+            lr=lr_schedule(1),
+            **self.optimizer_kwargs,
         )
+
+    def critics(self, target: bool = False) -> list[RecurrentNet]:
+        """The online (or target) critics, first the one the actors follow."""
+        if target:
+            return [self.critic_target, *([self.critic_target_2] if self.n_critics == 2 else [])]
+        return [self.critic_net, *([self.critic_net_2] if self.n_critics == 2 else [])]
 
     def target_pairs(self) -> list[tuple[nn.Module, nn.Module]]:
         """(online, target) network pairs for the soft update θ⁻ ← τθ + (1 − τ)θ⁻."""
         return [
             (self.guide_net, self.guide_target),
             (self.scout_net, self.scout_target),
-            (self.critic_net, self.critic_target),
+            *zip(self.critics(), self.critics(target=True), strict=True),
         ]
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
@@ -235,6 +254,7 @@ class RMADDPGPolicy(BasePolicy):
             context=self.context,
             critic_mhat=self.critic_mhat,
             channel_gradient=self.channel_gradient,
+            n_critics=self.n_critics,
             net_arch=list(self.net_arch),
             gru_size=self.gru_size,
             negative_slope=self.negative_slope,
@@ -324,21 +344,41 @@ class RMADDPGPolicy(BasePolicy):
         h: torch.Tensor,
         target: bool = False,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Q_φ(s, m, a, h) (Eq. 12): ``(n,)`` values and the new critic memory h.
+        """Q_φ(s, m, a, h) (Eq. 12): the first critic's ``(n,)`` values and the new memory h of all critics.
 
         The input is the full state (p, g and the displacement features, ξ), both agents' actions and,
         with ``critic_mhat``, the received symbol m̂ = P(m) + z that Eq. (12)'s o₂ contains.
 
         :param obs: ``guide`` ``(n, 4)`` = (p, g), ``scout`` ``(n, 3)`` = (p, ξ), ``noise`` ``(n, 2)`` = z
             (and ``snr_db`` ``(n, 1)`` for an SNR-conditioned policy).
-        :param action: ``(n, 4)`` = (m, a/k). :param h: ``(n, gru)``. :param target: use φ⁻.
+        :param action: ``(n, 4)`` = (m, a/k). :param h: ``(n, n_critics·gru)``. :param target: use φ⁻.
+        """
+        q, h_new = self.critic_values(obs, action, h, target)
+        return q[:, 0], h_new
+
+    def critic_values(
+        self,
+        obs: dict[str, torch.Tensor],
+        action: torch.Tensor,
+        h: torch.Tensor,
+        target: bool = False,
+        first_only: bool = False,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every critic's value, ``(n, n_critics)``, and their new memories ``(n, n_critics·gru)``.
+
+        :param obs: as :meth:`critic`. :param action: ``(n, 4)``. :param h: ``(n, n_critics·gru)``.
+        :param target: use the target critics. :param first_only: evaluate the first critic alone (its
+            value ``(n, 1)`` and memory ``(n, gru)``: the actors' loss needs nothing else).
         """
         parts = [self.state_features(obs["guide"]), obs["scout"][:, 2:3], action]
         if self.critic_mhat:
             parts.append(self.channel(action[:, 0:2], obs["noise"]))
         x = self._with_snr(torch.cat(parts, dim=1), obs.get("snr_db"))
-        q, h_new = (self.critic_target if target else self.critic_net)(x, h)
-        return q.squeeze(1), h_new
+        nets = self.critics(target)[: 1 if first_only else None]
+        if len(nets) == 1:
+            return nets[0](x, h[:, : self.gru_size])
+        outs = [net(x, h_i) for net, h_i in zip(nets, h.split(self.gru_size, dim=1), strict=True)]
+        return torch.cat([q for q, _ in outs], dim=1), torch.cat([m for _, m in outs], dim=1)
 
     def joint_actor(
         self,
@@ -387,7 +427,7 @@ class RMADDPGPolicy(BasePolicy):
     def initial_hidden(self, n: int) -> Hidden:
         """Zero memories for ``n`` new episodes."""
         z = torch.zeros((n, self.gru_size), device=self.device)
-        return Hidden(z, z.clone(), z.clone())
+        return Hidden(z, z.clone(), torch.zeros((n, self.n_critics * self.gru_size), device=self.device))
 
     # -- SB3 API ---------------------------------------------------------------------------------
     def obs_keys(self) -> tuple[str, ...]:
@@ -457,7 +497,7 @@ class RMADDPGPolicy(BasePolicy):
         return (actions[0] if single else actions), (b1.cpu().numpy(), b2.cpu().numpy())
 
     def set_training_mode(self, mode: bool) -> None:
-        for module in (self.guide_net, self.scout_net, self.critic_net):
+        for module in (self.guide_net, self.scout_net, *self.critics()):
             module.train(mode)
         self.training = mode
 

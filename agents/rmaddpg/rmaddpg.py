@@ -13,10 +13,18 @@ One training iteration:
    ``ã = π_θ2(P(m̃) + z, p, ξ, b₂)`` — the critic's gradient reaches θ1 both through its message input and
    through the scout's action via the differentiable channel.
 4. Soft update of the three target networks, ``θ⁻ ← τθ + (1 − τ)θ⁻``.
+
+Options beyond the paper, all off by default: TD3's clipped double-Q (``policy_kwargs`` ``n_critics: 2``:
+the target takes the smaller target critic, both critics regress on it), target-policy smoothing and
+delayed actor updates (``target_policy_noise``, ``policy_delay``), and R2D2-style sequence replay with
+burn-in and back-propagation through time (``sequence_length``, ``burn_in``; :mod:`agents.rmaddpg.
+sequences`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -34,6 +42,7 @@ from torch.nn import functional as F
 
 from agents.rmaddpg.buffers import RecurrentReplayBuffer, RecurrentReplaySamples
 from agents.rmaddpg.policies import Hidden, RMADDPGPolicy, noise_sigma
+from agents.rmaddpg.sequences import first_memories, flat_obs, unroll
 
 SelfRMADDPG = TypeVar("SelfRMADDPG", bound="RMADDPG")
 
@@ -90,6 +99,11 @@ class RMADDPG(OffPolicyAlgorithm):
     :param target_policy_noise: std of TD3's target-policy smoothing noise added to the target actors'
         message and step in Eq. (12)'s target (0: the paper).
     :param target_noise_clip: TD3's clip of that noise.
+    :param sequence_length: 0 (the paper): replay single transitions with their stored memories. L > 0:
+        replay windows of ``burn_in + L`` consecutive steps, ``batch_size // L`` windows an update (so about
+        ``batch_size`` transitions enter each loss), with back-propagation through the last L steps.
+    :param burn_in: steps at the start of each window run without gradient to refresh the stored memories
+        (needs ``sequence_length > 0``).
     :param replay_buffer_class: defaults to :class:`~agents.rmaddpg.buffers.RecurrentReplayBuffer`.
     :param replay_buffer_kwargs: its keyword arguments (``hidden_size`` is filled from the policy).
     :param policy_kwargs: keyword arguments of the policy.
@@ -129,6 +143,8 @@ class RMADDPG(OffPolicyAlgorithm):
         actor_start: int = 0,
         target_policy_noise: float = 0.0,
         target_noise_clip: float = 0.5,
+        sequence_length: int = 0,
+        burn_in: int = 0,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -171,6 +187,8 @@ class RMADDPG(OffPolicyAlgorithm):
         self.actor_start = actor_start
         self.target_policy_noise = target_policy_noise
         self.target_noise_clip = target_noise_clip
+        self.sequence_length = sequence_length
+        self.burn_in = burn_in
         self._noise_rng: np.random.Generator | None = None
         self._hidden: Hidden | None = None
         self._last_sigma = float("nan")
@@ -186,7 +204,15 @@ class RMADDPG(OffPolicyAlgorithm):
         _check(callable(lr) or positive, f"learning_rate must be > 0, got {lr!r}")
         _check(0.0 <= self.gamma <= 1.0, f"gamma must be within [0, 1], got {self.gamma!r}")
         _check(0.0 < self.tau <= 1.0, f"tau must be within (0, 1], got {self.tau!r}")
-        for name, low in (("batch_size", 1), ("buffer_size", 1), ("learning_starts", 0), ("actor_start", 0)):
+        integers = (
+            ("batch_size", 1),
+            ("buffer_size", 1),
+            ("learning_starts", 0),
+            ("actor_start", 0),
+            ("sequence_length", 0),
+            ("burn_in", 0),
+        )
+        for name, low in integers:
             value = getattr(self, name)
             ok = isinstance(value, int | np.integer) and not isinstance(value, bool) and bool(value >= low)
             _check(ok, f"{name} must be an integer >= {low}, got {value!r}")
@@ -204,6 +230,18 @@ class RMADDPG(OffPolicyAlgorithm):
             self.max_grad_norm is None or self.max_grad_norm > 0,
             f"max_grad_norm must be > 0 or None, got {self.max_grad_norm!r}",
         )
+        _check(
+            self.burn_in == 0 or self.sequence_length > 0,
+            f"burn_in {self.burn_in} needs sequence replay (sequence_length > 0)",
+        )
+        window = self.burn_in + self.sequence_length
+        if self.sequence_length and self.env is not None:
+            enough = self.learning_starts >= window * self.env.num_envs
+            _check(
+                enough,
+                f"learning_starts {self.learning_starts} is fewer than one window per env "
+                f"(burn_in + sequence_length = {window} steps × {self.env.num_envs} envs)",
+            )
 
     # -- set-up ----------------------------------------------------------------------------------
     def _setup_model(self) -> None:
@@ -221,6 +259,7 @@ class RMADDPG(OffPolicyAlgorithm):
                 for key in WORLD_KEYS:
                     self.policy_kwargs.setdefault(key, getattr(config, key))
         self.replay_buffer_kwargs.setdefault("hidden_size", self.policy_kwargs.get("gru_size", 64))
+        self.replay_buffer_kwargs.setdefault("n_critics", self.policy_kwargs.get("n_critics", 1))
         super()._setup_model()
         self._create_aliases()
         if self._noise_rng is None:
@@ -231,6 +270,7 @@ class RMADDPG(OffPolicyAlgorithm):
         self.guide, self.scout, self.critic = p.guide_net, p.scout_net, p.critic_net
         self.actor_optimizer, self.critic_optimizer = p.actor_optimizer, p.critic_optimizer
         self._actor_params: list[torch.Tensor] = [*self.guide.parameters(), *self.scout.parameters()]
+        self._critic_params: list[torch.Tensor] = [q for net in p.critics() for q in net.parameters()]
         self._online_params: list[torch.Tensor] = [q for net, _ in p.target_pairs() for q in net.parameters()]
         self._target_params: list[torch.Tensor] = [q for _, net in p.target_pairs() for q in net.parameters()]
 
@@ -243,6 +283,7 @@ class RMADDPG(OffPolicyAlgorithm):
             "actor_optimizer",
             "critic_optimizer",
             "_actor_params",
+            "_critic_params",
             "_online_params",
             "_target_params",
             "_hidden",
@@ -324,8 +365,8 @@ class RMADDPG(OffPolicyAlgorithm):
                 rewards,
                 dones,
                 infos,
-                hidden=torch.stack(hid, dim=1).cpu().numpy(),
-                next_hidden=torch.stack((b1, b2, h), dim=1).cpu().numpy(),
+                hidden=torch.cat(tuple(hid), dim=1).cpu().numpy(),
+                next_hidden=torch.cat((b1, b2, h), dim=1).cpu().numpy(),
             )
             self._last_obs = new_obs  # type: ignore[assignment]
             keep = torch.as_tensor(~dones, dtype=torch.float32, device=b1.device).unsqueeze(1)
@@ -345,7 +386,8 @@ class RMADDPG(OffPolicyAlgorithm):
         """``gradient_steps`` critic (Eq. 12) and actor (Eq. 13) updates with soft target updates.
 
         The actors (and, as in TD3, the targets) are updated every ``policy_delay`` critic updates once
-        ``actor_start`` critic updates are done.
+        ``actor_start`` critic updates are done. With ``sequence_length > 0`` each update replays windows
+        (:meth:`sequence_losses`) instead of single transitions.
 
         :param gradient_steps: number of mini-batch updates.
         :param batch_size: mini-batch size.
@@ -356,20 +398,26 @@ class RMADDPG(OffPolicyAlgorithm):
         critic_losses, actor_losses, q_values = [], [], []
         for _ in range(gradient_steps):
             self._n_updates += 1
-            d = self.replay_buffer.sample(batch_size)
-            b1, b2, h = d.hidden.unbind(1)
-            q, critic_loss = self.critic_loss(d, h)
+            actor_turn = self._n_updates > self.actor_start and self._n_updates % self.policy_delay == 0
+            if self.sequence_length:
+                window = self.burn_in + self.sequence_length
+                d = self.replay_buffer.sample_sequences(max(batch_size // self.sequence_length, 1), window)
+                q, critic_loss, actor_loss_fn = self.sequence_losses(d)
+            else:
+                d = self.replay_buffer.sample(batch_size)
+                b1, b2, h = d.hidden[:, 0], d.hidden[:, 1], d.hidden[:, 2:].flatten(1)
+                q, critic_loss = self.critic_loss(d, h)
+                actor_loss_fn = partial(self.actor_loss, d.obs, b1, b2, h)
             self.critic_optimizer.zero_grad(set_to_none=True)
             critic_loss.backward()
             if self.max_grad_norm is not None:
-                torch.nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(self._critic_params, self.max_grad_norm)
             self.critic_optimizer.step()
             critic_losses.append(critic_loss.detach())
-            q_values.append(q.detach().mean())
+            q_values.append(q.detach()[..., 0].mean())
 
-            if self._n_updates > self.actor_start and self._n_updates % self.policy_delay == 0:
-                obs = d.obs
-                actor_loss = self.actor_loss(obs, b1, b2, h)
+            if actor_turn:
+                actor_loss = actor_loss_fn()
                 self.actor_optimizer.zero_grad(set_to_none=True)
                 actor_loss.backward(inputs=self._actor_params)
                 if self.max_grad_norm is not None:
@@ -390,25 +438,86 @@ class RMADDPG(OffPolicyAlgorithm):
     def critic_target(self, d: RecurrentReplaySamples) -> torch.Tensor:
         """Eq. (12)'s target ``y = r + γ(1 − done)·Q_φ⁻(s', m̄', ā', h')`` with the target actors (and TD3's
         smoothing noise when ``target_policy_noise > 0``). :param d: the mini-batch."""
-        nb1, nb2, nh = d.next_hidden.unbind(1)
+        nb1, nb2, nh = d.next_hidden[:, 0], d.next_hidden[:, 1], d.next_hidden[:, 2:].flatten(1)
         policy = self.policy
         with torch.no_grad():
             next_obs = d.next_obs
             next_action, _, _ = policy.joint_actor(
                 next_obs, nb1, nb2, target=True, smoothing=(self.target_policy_noise, self.target_noise_clip)
             )
-            q_next, _ = policy.critic(next_obs, next_action, nh, target=True)
-            return d.rewards + self.gamma * (1.0 - d.dones) * q_next
+            return d.rewards + self.gamma * (1.0 - d.dones) * self.target_value(next_obs, next_action, nh)
+
+    def target_value(
+        self, obs: dict[str, torch.Tensor], action: torch.Tensor, h: torch.Tensor
+    ) -> torch.Tensor:
+        """``Q_φ⁻(s', m̄', ā', h')``: the target critic's value ``(n,)``; with twin critics the smaller of
+        the two (TD3's clipped double-Q). :param obs: next observations. :param action: the target
+        actors' joint action. :param h: the target critics' memories."""
+        values, _ = self.policy.critic_values(obs, action, h, target=True)
+        return values.min(dim=1).values
+
+    def regression(self, q: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """Eq. (12)'s loss: ``(Q_φ − y)²`` averaged, summed over the critics.
+
+        :param q: ``(..., C)`` every critic's values. :param y: ``(...)`` the targets.
+        """
+        loss = F.mse_loss(q[..., 0], y)
+        for c in range(1, q.shape[-1]):
+            loss = loss + F.mse_loss(q[..., c], y)
+        return loss
 
     def critic_loss(self, d: RecurrentReplaySamples, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(Q_φ(s, m, a, h), (Q_φ − y)²)`` of Eq. (12) on the stored actions.
+        """``(Q_φ(s, m, a, h), (Q_φ − y)²)`` of Eq. (12) on the stored actions; values ``(n, C)``.
 
-        :param d: the mini-batch. :param h: the stored critic memories.
+        :param d: the mini-batch. :param h: the stored critic memories ``(n, C·G)``.
         """
         y = self.critic_target(d)
         obs = d.obs
-        q, _ = self.policy.critic(obs, d.actions, h)
-        return q, F.mse_loss(q, y)
+        q, _ = self.policy.critic_values(obs, d.actions, h)
+        return q, self.regression(q, y)
+
+    def sequence_losses(
+        self, d: RecurrentReplaySamples
+    ) -> tuple[torch.Tensor, torch.Tensor, Callable[[], torch.Tensor]]:
+        """Eqs. (12)–(13) on replayed windows (R2D2-style; choices in :mod:`agents.rmaddpg.sequences`).
+
+        Every network starts from the memories stored at the window's first step; the first ``burn_in``
+        steps refresh them without gradient; the losses average over the last ``sequence_length`` steps.
+
+        :param d: windows ``(T, B, ·)`` from ``sample_sequences``.
+        :return: the critics' values ``(L, B, C)``, the critics' loss and a function computing the actors'
+            loss (back-propagated through the L steps), called only on the actors' turn.
+        """
+        policy = self.policy
+        burn, total = self.burn_in, self.burn_in + self.sequence_length
+        segment = range(burn, total)
+        with torch.no_grad():
+            start = first_memories(d)
+            if burn:
+                start = Hidden(*(m[-1] for m in unroll(policy, d, start, range(burn)).after))
+            targets = unroll(policy, d, first_memories(d), range(total), target=True).after
+            tb1, tb2, th = (m[burn:].flatten(0, 1) for m in targets)
+            next_obs = flat_obs(d, burn, nxt=True)
+            next_action, _, _ = policy.joint_actor(
+                next_obs, tb1, tb2, target=True, smoothing=(self.target_policy_noise, self.target_noise_clip)
+            )
+            y = d.rewards[burn:] + self.gamma * (1.0 - d.dones[burn:]) * self.target_value(
+                next_obs, next_action, th
+            ).reshape(self.sequence_length, -1)
+        critics = unroll(policy, d, start, segment, actors=False)
+        q = critics.values
+
+        def actor_loss() -> torch.Tensor:
+            actors = unroll(policy, d, start, segment, critics=False)
+            value, _ = policy.critic_values(
+                flat_obs(d, burn),
+                actors.actions.flatten(0, 1),
+                critics.before.h.detach().flatten(0, 1),
+                first_only=True,
+            )
+            return -value.mean()
+
+        return q, self.regression(q, y), actor_loss
 
     def actor_loss(
         self,
@@ -428,7 +537,7 @@ class RMADDPG(OffPolicyAlgorithm):
         action, _, _ = self.policy.joint_actor(obs, b1, b2)
         if detach_message:
             action = torch.cat((action[:, 0:2].detach(), action[:, 2:4]), dim=1)
-        q, _ = self.policy.critic(obs, action, h)
+        q, _ = self.policy.critic_values(obs, action, h, first_only=True)
         return -q.mean()
 
     def learn(
