@@ -107,6 +107,28 @@ def markdown(results: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def earlier_legs(cfg: dict[str, Any]) -> list[str]:
+    """README lines on the interrupted legs of a run resumed in its own folder (``earlier`` in its
+    config.yml), oldest first; none for a run made in one go. :param cfg: the run's config.yml."""
+    legs = cfg.get("earlier") or []
+    if not legs:
+        return []
+    lines = [
+        f"The run was made in {len(legs) + 1} legs; the command and time above are the last one's, which "
+        f"went on from `{cfg.get('resume')}` (training stream from episode {cfg.get('train_stream_start')}, "
+        "the replay buffer refilled first). Before it:",
+        "",
+    ]
+    for leg in legs:
+        lines.append(
+            f"* started {leg.get('started')} at commit `{leg.get('commit')}`"
+            + (" (uncommitted changes)" if leg.get("dirty") else "")
+            + f", training stream from episode {leg.get('train_stream_start')}: "
+            f"`OMP_NUM_THREADS=1 .venv/bin/{leg.get('command')}`"
+        )
+    return [*lines, ""]
+
+
 def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None) -> str:
     """A zoo folder's README, written from its own files (config.yml, warm_start_evaluations.csv,
     evaluations.csv, final_eval.json) and, if given, the held-out comparisons with HC (2 Phase): one per
@@ -148,6 +170,7 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
         + f"; started {cfg.get('started')}, wall time {cfg.get('wall_seconds')} s "
         f"({cfg.get('threads')} thread(s), a shared 2-core VM).",
         "",
+        *earlier_legs(cfg),
         "Files: `config.yml` (env, hyperparameters, seed and streams, versions), `final_model.zip` (the",
         "model at the end of training: `kind` `final` in `runs/zoo/index.csv`; no snapshot was picked),",
         "`final_eval.json` (the final model on held-out episodes, stream seed + 3·10⁶)"
@@ -157,6 +180,11 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
             else ""
         )
         + (", `evaluations.csv` (in-training evaluations)" if (run_dir / "evaluations.csv").exists() else "")
+        + (
+            ", `evaluations_abandoned.csv` (the evaluations of an interrupted leg after its last checkpoint)"
+            if (run_dir / "evaluations_abandoned.csv").exists()
+            else ""
+        )
         + (", `scalars.csv` (every TensorBoard scalar)" if (run_dir / "scalars.csv").exists() else "")
         + (", `tb_1/` (TensorBoard events)" if (run_dir / "tb_1").is_dir() else "")
         + ".",

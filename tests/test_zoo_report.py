@@ -84,3 +84,13 @@ def test_an_snr_conditioned_models_readme_names_its_range_and_lists_its_snrs_in_
     table = [line for line in text.splitlines() if line.startswith("| ") and "| 45 |" in line]
     assert [line.split("|")[1].strip() for line in table] == ["-10", "0", "5"]
     assert "(trained here)" not in text
+
+
+def test_a_resumed_runs_readme_names_every_leg() -> None:
+    folder = ROOT / "runs" / "zoo" / "rmaddpg" / "GuideScout-v0_17"  # resumed after the machine stopped
+    text = folder_readme(folder, [])
+    assert "made in 2 legs" in text and "rmaddpg_1280000_steps.zip" in text
+    legs = [line for line in text.splitlines() if line.startswith("* started ")]
+    assert len(legs) == 1 and "from episode 0" in legs[0] and "--resume" not in legs[0]
+    assert "evaluations_abandoned.csv" in text
+    assert "made in" not in folder_readme(FOLDER, [])  # a run made in one go

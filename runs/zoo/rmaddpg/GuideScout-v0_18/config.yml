@@ -1,0 +1,90 @@
+algo: rmaddpg
+env_id: effcomm/GuideScout-v0
+env:
+  height: 512
+  width: 512
+  k: 32.0
+  steps_max: 45
+  snr_db: 0.0
+  reward_distance: after
+  context: true
+  snr_db_range: null
+  observe_snr: false
+seed: 0
+hyperparams:
+  n_timesteps: 2000000
+  n_envs: 32
+  learning_rate: 0.001
+  gamma: 0.99
+  tau: 0.05
+  batch_size: 1024
+  noise_decay: 1500
+  noise_scale: 1.0
+  noise_min: 0.0
+  buffer_size: 1000000
+  learning_starts: 10000
+  train_freq: 1
+  gradient_steps: 2
+  policy_delay: 1
+  max_grad_norm: null
+  actor_start: 0
+  target_policy_noise: 0.0
+  target_noise_clip: 0.5
+  policy_kwargs:
+    net_arch:
+    - 64
+    - 64
+    gru_size: 64
+    optimizer_kwargs: {}
+    channel_gradient: false
+  eval_freq: 32000
+  eval_episodes: 5000
+  checkpoint_freq: 320000
+  final_eval_episodes: 100000
+  warm_start:
+    updates: 0
+  warm_start_eval_every: 0
+resume: runs/zoo/rmaddpg/GuideScout-v0_18/checkpoints/rmaddpg_1280000_steps.zip
+init_from: null
+train_stream_seed: 1000000
+train_stream_start: 28764
+eval_stream_seed: 2000000
+heldout_stream_seed: 3000000
+command: 'effcomm train --hyperparams-file agents/hyperparams/rmaddpg_paper.yml --seed
+  0 --run-dir runs/zoo/rmaddpg/GuideScout-v0_18 --threads 1 --hyperparams ''policy_kwargs={net_arch:
+  [64, 64], gru_size: 64, optimizer_kwargs: {}, channel_gradient: false}'' --resume
+  runs/zoo/rmaddpg/GuideScout-v0_18/checkpoints/rmaddpg_1280000_steps.zip'
+threads: 1
+device: cpu
+commit: 71c193e240bf12c1ea885a7c7e65a682b56eaa09
+dirty: false
+dirty_files: []
+versions:
+  python: 3.11.7
+  torch: 2.13.0+cpu
+  stable_baselines3: 2.9.2
+  numpy: 2.4.6
+started: '2026-12-17T10:52:18Z'
+earlier:
+- started: '2026-12-17T09:32:21Z'
+  command: 'effcomm train --hyperparams-file agents/hyperparams/rmaddpg_paper.yml
+    --seed 0 --run-dir runs/zoo/rmaddpg/GuideScout-v0_18 --threads 1 --hyperparams
+    ''policy_kwargs={net_arch: [64, 64], gru_size: 64, optimizer_kwargs: {}, channel_gradient:
+    false}'''
+  commit: bc4062db42d3b50dfd1467674684cb3bf82230dc
+  dirty: false
+  resume: null
+  train_stream_start: 0
+finished: '2026-12-17T11:21:12Z'
+wall_seconds: 1733.6
+timesteps_done: 2000000
+updates_done: 123750
+episodes_done: 45115
+best: 0.8956
+final_eval:
+  episodes: 100000
+  failures: 88244
+  p_fail: 0.88244
+  ci95:
+  - 0.8804290180946654
+  - 0.8844216004837822
