@@ -10,7 +10,8 @@ machine's speed (:func:`calibration_s` of ``bench_eval.py``):
   ``net_arch=[64, 64]``, TD3's defaults: twin critics, policy delay 2), R-MADDPG as the paper has it
   (actors every update, Adam's per-tensor loop: ``policy_delay=1``, ``optimizer_kwargs={}``) and with the
   default recipe's settings (``agents/hyperparams/rmaddpg.yml``: fused Adam, its ``policy_delay``);
-  the ratios to TD3 are the target of issue 9 (≤ 1.5×);
+  the ratios to TD3 are the target of issue 9 (≤ 1.5×); with ``--options`` also the paper's settings
+  with TD3's twin critics (``n_critics: 2``) and with sequence replay (``sequence_length: 8, burn_in: 4``);
 * ``its matrix products alone`` — a floor of each update: the matrix products alone (every ``mm`` and
   ``addmm`` that two consecutive updates dispatch, forward and backward, recorded by
   :func:`update_products`) replayed on random tensors of the same shapes and strides
@@ -136,6 +137,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--checkpoint", type=Path, default=None, help="checkpoint for --eval-episodes")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--options", action="store_true", help="also the twin-critic and sequence options")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
 
@@ -162,6 +164,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "rmaddpg_paper": {"policy_delay": 1, "policy_kwargs": {"optimizer_kwargs": {}}},
         "rmaddpg_default": {"policy_delay": int(default.get("policy_delay", 1))},
     }
+    if args.options:
+        paper = variants["rmaddpg_paper"]
+        variants["rmaddpg_paper_twin_critics"] = {
+            **paper,
+            "policy_kwargs": {"optimizer_kwargs": {}, "n_critics": 2},
+        }
+        variants["rmaddpg_paper_sequence_8_burn_in_4"] = {**paper, "sequence_length": 8, "burn_in": 4}
     models = {}
     for name, kwargs in variants.items():
         env = GuideScoutVecEnv(config, n_envs=n, seed=0)

@@ -14,11 +14,17 @@ def test_rmaddpg_benchmark_reports_updates_and_ratios(tmp_path: Path) -> None:
     out = tmp_path / "bench.json"
     subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "bench_rmaddpg.py"), "--batch-size", "64", "--n-envs", "4",
-         "--updates", "2", "--repeat", "1", "--json", str(out)],
+         "--updates", "2", "--repeat", "1", "--options", "--json", str(out)],
         capture_output=True, text=True, check=True, cwd=ROOT,
     )
     data = json.loads(out.read_text())
-    assert set(data["update_ms"]) == {"td3", "rmaddpg_paper", "rmaddpg_default"}
+    assert set(data["update_ms"]) == {
+        "td3",
+        "rmaddpg_paper",
+        "rmaddpg_default",
+        "rmaddpg_paper_twin_critics",
+        "rmaddpg_paper_sequence_8_burn_in_4",
+    }
     assert all(v > 0 for v in data["ratio_to_td3"].values())
     assert set(data["calibration"]) == {"compute", "fresh_memory"}
     floors = data["update_products"]
