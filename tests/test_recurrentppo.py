@@ -173,10 +173,13 @@ def test_role_gated_lstm_fast_path_equals_the_step_loop() -> None:
     for t in range(7):
         out, loop_state = lstm(x[t : t + 1], loop_state)
         steps.append(out)
-    assert torch.equal(fast, torch.cat(steps))
+    # The same arithmetic on matrices of other shapes: equal up to the last bits of float32 (BLAS may
+    # block a 7×5 product differently from seven 1×5 ones, as it does on AVX2-only CPUs).
+    close = {"rtol": 1e-5, "atol": 1e-6}
+    torch.testing.assert_close(fast, torch.cat(steps), **close)
     full = [b for b in range(5) if lengths[b] == 7]
-    assert torch.equal(fast_state[0][:, full], loop_state[0][:, full])
-    assert torch.equal(fast_state[1][:, full], loop_state[1][:, full])
+    torch.testing.assert_close(fast_state[0][:, full], loop_state[0][:, full], **close)
+    torch.testing.assert_close(fast_state[1][:, full], loop_state[1][:, full], **close)
 
 
 def test_batched_policy_plays_the_trajectories_of_sb3s_predict_loop(model: RecurrentPPO) -> None:

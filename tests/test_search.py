@@ -393,25 +393,29 @@ P1_ONLY = {
 
 
 def _digest(out):
-    """SHA-256 (first 16 hex digits) of an EpisodeOutcomes' steps, arrivals and powers."""
+    """SHA-256 (first 16 hex digits) of an EpisodeOutcomes' steps, arrivals and powers, the powers rounded
+    to 10⁻⁶ (the last bits of their float sums depend on the CPU's vector width)."""
     h = hashlib.sha256()
-    for f in (out.steps.astype(np.int64), out.arrived.astype(np.uint8), out.power_sum, out.power_max):
+    powers = (np.round(np.asarray(f, dtype=np.float64), 6) for f in (out.power_sum, out.power_max))
+    for f in (out.steps.astype(np.int64), out.arrived.astype(np.uint8), *powers):
         h.update(np.ascontiguousarray(f).tobytes())
     return h.hexdigest()[:16]
 
 
 #: Digests of 4096 episodes of seed 13 (45 steps) played by HC (Search) as committed before the phase-1
-#: options existed (commit 1cc36c1), for three option sets at three SNRs.
+#: options existed (commit 1cc36c1), for three option sets at three SNRs. Made again in session 13 with
+#: that commit's code on an AVX2-only CPU, where its episodes and today's agree exactly; the digests
+#: made earlier on another CPU hashed the powers' last bits, which differ there.
 TODAYS_DIGESTS = {
-    ("", -5.0): "a26cdce985e8376a",
-    ("", -2.5): "465fd874971756da",
-    ("", 0.0): "316811d68178dc1a",
-    ("residual=false", -5.0): "f2735c1799fe0f1c",
-    ("residual=false", -2.5): "e78339ef03ca4fa9",
-    ("residual=false", 0.0): "f5c9aa93f019294b",
-    ("search=false,xi_split=false", -5.0): "464f44feab44b902",
-    ("search=false,xi_split=false", -2.5): "2272cc93ec94f73b",
-    ("search=false,xi_split=false", 0.0): "35b33296736ba98f",
+    ("", -5.0): "49907452af8fa11d",
+    ("", -2.5): "144d6bc67431aacb",
+    ("", 0.0): "a6ee74a00bd7412a",
+    ("residual=false", -5.0): "00e2ab688c26d6d1",
+    ("residual=false", -2.5): "6c83aeecddb447af",
+    ("residual=false", 0.0): "50997c8a5666c591",
+    ("search=false,xi_split=false", -5.0): "dccf01e87e6ef713",
+    ("search=false,xi_split=false", -2.5): "c68db3dc38e7ee22",
+    ("search=false,xi_split=false", 0.0): "a0007ab7821100c9",
 }
 
 
