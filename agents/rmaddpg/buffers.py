@@ -30,6 +30,12 @@ from stable_baselines3.common.buffers import BaseBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
 
+def split_memories(stored: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The stored memories ``(B, 2 + C, G)`` as b₁ ``(B, G)``, b₂ ``(B, G)`` and the critics' h ``(B, C·G)``
+    (views, no copies). :param stored: a sample's ``hidden`` or ``next_hidden`` (one step of a window)."""
+    return stored[:, 0], stored[:, 1], stored[:, 2:].flatten(1)
+
+
 class RecurrentReplaySamples(NamedTuple):
     """A mini-batch; every field is a float32 tensor with the batch as first axis."""
 

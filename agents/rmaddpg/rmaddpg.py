@@ -40,7 +40,7 @@ from stable_baselines3.common.utils import should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
-from agents.rmaddpg.buffers import RecurrentReplayBuffer, RecurrentReplaySamples
+from agents.rmaddpg.buffers import RecurrentReplayBuffer, RecurrentReplaySamples, split_memories
 from agents.rmaddpg.policies import Hidden, RMADDPGPolicy, noise_sigma
 from agents.rmaddpg.sequences import first_memories, flat_obs, unroll
 
@@ -405,7 +405,7 @@ class RMADDPG(OffPolicyAlgorithm):
                 q, critic_loss, actor_loss_fn = self.sequence_losses(d)
             else:
                 d = self.replay_buffer.sample(batch_size)
-                b1, b2, h = d.hidden[:, 0], d.hidden[:, 1], d.hidden[:, 2:].flatten(1)
+                b1, b2, h = split_memories(d.hidden)
                 q, critic_loss = self.critic_loss(d, h)
                 actor_loss_fn = partial(self.actor_loss, d.obs, b1, b2, h)
             self.critic_optimizer.zero_grad(set_to_none=True)
@@ -438,7 +438,7 @@ class RMADDPG(OffPolicyAlgorithm):
     def critic_target(self, d: RecurrentReplaySamples) -> torch.Tensor:
         """Eq. (12)'s target ``y = r + γ(1 − done)·Q_φ⁻(s', m̄', ā', h')`` with the target actors (and TD3's
         smoothing noise when ``target_policy_noise > 0``). :param d: the mini-batch."""
-        nb1, nb2, nh = d.next_hidden[:, 0], d.next_hidden[:, 1], d.next_hidden[:, 2:].flatten(1)
+        nb1, nb2, nh = split_memories(d.next_hidden)
         policy = self.policy
         with torch.no_grad():
             next_obs = d.next_obs

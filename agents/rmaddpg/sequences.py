@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import torch
 
-from agents.rmaddpg.buffers import RecurrentReplaySamples
+from agents.rmaddpg.buffers import RecurrentReplaySamples, split_memories
 from agents.rmaddpg.policies import Hidden, RMADDPGPolicy
 
 
@@ -62,8 +62,7 @@ def first_memories(d: RecurrentReplaySamples) -> Hidden:
 
     :param d: windows; ``d.hidden`` is ``(T, B, 2 + C, G)``.
     """
-    hid = d.hidden[0]
-    return Hidden(hid[:, 0], hid[:, 1], hid[:, 2:].flatten(1))
+    return Hidden(*split_memories(d.hidden[0]))
 
 
 def reset(memory: Hidden, start: torch.Tensor) -> Hidden:
