@@ -1,12 +1,21 @@
-"""Held-out comparison of the zoo's models with HC (2 Phase), and the zoo folders' model cards:
+"""Held-out comparison of the zoo's models with the heuristics, and the zoo folders' model cards:
 ``python -m agents.zoo_report [PATHS] [--trust-legacy] [--readmes]``.
 
-For every row of ``runs/zoo/index.csv`` (or the paths given), evaluate the model and HC (2 Phase) on the
+For every row of ``runs/zoo/index.csv`` (or the paths given), evaluate the model and two heuristics on the
 *same* held-out episodes — stream ``seed + 3_000_000`` of the model's training seed, which no training,
-selection or figure uses (the figures' test set is seed 0) — and say whether the model beats HC
-significantly: the upper end of its 95 % Wilson interval below HC's P_fail on those episodes. Prints one
-JSON object per model and a Markdown table (``--markdown F`` writes it atomically); ``--readmes`` writes
-each final model's folder ``README.md`` (its model card, :func:`folder_readme`).
+selection or figure uses (the figures' test set is seed 0):
+
+* the comparison on equal terms, :data:`EQUAL_TERMS`: HC (Search) with ``info=decentralized`` (``hc-search``,
+  its default spec), the best heuristic whose guide and scout read only their own observations, as the
+  learned agents do;
+* a reference, :data:`SHARED_REFERENCE`: HC (2 Phase) with the paper's shared knowledge (``hc-2phase``: the
+  scout knows the gain the guide used, the guide reads the scout's belief), which shows what that knowledge
+  buys and is not on equal terms with a learned model.
+
+A model "beats" a heuristic significantly when the upper end of its 95 % Wilson interval is below the
+heuristic's P_fail on those episodes. Prints one JSON object per model and a Markdown table
+(``--markdown F`` writes it atomically); ``--readmes`` writes each final model's folder ``README.md`` (its
+model card, :func:`folder_readme`).
 
 A model's evaluation is reused, not recomputed, only while it provably still holds: a saved record (the
 training run's ``final_eval.json``, or an entry of the folder's ``heldout_evaluations.json``, where this
@@ -14,8 +23,8 @@ command keeps what it computes) is reused when it was made on the same episodes 
 same game point and options, of a checkpoint with the same SHA-256, by the same
 :data:`effcomm.evaluation.EVALUATION_VERSION`. Anything else is evaluated again (and kept). A
 ``final_eval.json`` written before checkpoint digests were kept has no digest: it is reused only with
-``--trust-legacy``, and the card says so. ``--recompute`` evaluates everything again. HC (2 Phase) has no
-checkpoint and costs seconds: it is evaluated on every run (once per point and stream).
+``--trust-legacy``, and the card says so. ``--recompute`` evaluates everything again. The heuristics have no
+checkpoint and cost seconds: they are evaluated on every run, once per (spec, point, stream, episodes).
 
 A model selected on stream ``seed + 3_000_000`` (the earlier zoo snapshot's stage-2 selection did that)
 must not be judged on it: ``--stream-offset`` picks another stream for such rows (the table says which).
@@ -40,6 +49,18 @@ ALGO_TITLES = {"rmaddpg": "R-MADDPG", "recurrentppo": "RecurrentPPO (sb3-contrib
 CACHE_NAME = "heldout_evaluations.json"
 #: The card's words for a ``final_eval.json`` without a checkpoint digest, reused with ``--trust-legacy``.
 LEGACY_NOTE = "evaluation recorded before checkpoint digests were kept"
+#: The comparison on equal terms: HC (Search) with ``info=decentralized`` (the spec's default), the best
+#: heuristic whose halves read only their own agent's observations (docs/results/heuristics).
+EQUAL_TERMS = "hc-search"
+#: The reference with the paper's shared knowledge: HC (2 Phase), ``info=shared`` (the spec's default).
+SHARED_REFERENCE = "hc-2phase"
+#: Record keys of the two heuristics (``<prefix>_failures``, ``<prefix>_p_fail``, ...), by spec.
+PREFIXES = {EQUAL_TERMS: "hc_search", SHARED_REFERENCE: "hc_2phase"}
+#: Column titles of the two heuristics, by spec.
+TITLES = {
+    EQUAL_TERMS: "HC (Search), decentralized",
+    SHARED_REFERENCE: "HC (2 Phase), shared knowledge (reference)",
+}
 
 
 def same_point(saved: dict[str, Any], config: Any) -> bool:
@@ -178,6 +199,38 @@ def evaluate_model(model: Path, config: Any, episodes: int, stream: int, workers
     return {**record, "source": CACHE_NAME, "legacy": False}
 
 
+BaselineKey = tuple[str, str, int, int]
+
+
+def heuristic_result(
+    spec: str,
+    config: Any,
+    episodes: int,
+    stream: int,
+    workers: int,
+    baselines: dict[BaselineKey, dict[str, Any]],
+) -> dict[str, Any]:
+    """The heuristic ``spec`` on ``episodes`` episodes of ``stream`` at ``config``, evaluated once per
+    (spec, point, stream, episodes) in a process: ``baselines`` keeps what was computed.
+
+    The record is the evaluator's result, its :func:`~effcomm.provenance.evaluation_stamp` and
+    ``shared_knowledge``: what the scheme's halves share beyond the channel (``""``: nothing,
+    :func:`effcomm.policies.shared_knowledge`).
+
+    :param spec: a heuristic's policy spec. :param config: the game. :param episodes: how many.
+    :param stream: the episode stream. :param workers: processes. :param baselines: the cache, filled in.
+    """
+    from effcomm.evaluation import failure_probability
+    from effcomm.policies import make_policy, shared_knowledge
+
+    key = (spec, json.dumps(config.to_dict(), sort_keys=True), stream, episodes)
+    if key not in baselines:
+        result = failure_probability(spec, config, episodes, stream, workers=workers).to_dict()
+        shared = shared_knowledge(make_policy(spec))
+        baselines[key] = {**result, **evaluation_stamp(None), "shared_knowledge": shared}
+    return baselines[key]
+
+
 def compare(
     row: ZooRow,
     episodes: int,
@@ -186,18 +239,25 @@ def compare(
     workers: int,
     *,
     trust_legacy: bool = False,
-    baselines: dict[tuple[str, int, int], dict[str, Any]] | None = None,
+    baselines: dict[BaselineKey, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    """One model against HC (2 Phase) on the held-out episodes of its row.
+    """One model against the best decentralized heuristic (:data:`EQUAL_TERMS`, on equal terms) and HC
+    (2 Phase) with the paper's shared knowledge (:data:`SHARED_REFERENCE`, a reference) on the held-out
+    episodes of its row.
+
+    The record's keys: the model's ``failures``, ``p_fail``, ``ci95``; per heuristic (prefix
+    ``hc_search`` / ``hc_2phase``) ``_failures``, ``_p_fail``, ``_ci95``, ``_info`` (``"decentralized"``
+    or ``"shared"``), ``_evaluation`` and ``beats_<prefix>`` (the model's 95 % Wilson upper end below
+    the heuristic's P_fail).
 
     :param row: an index row (:func:`effcomm.curves.read_zoo_index`). :param episodes: held-out episodes.
     :param offset: stream offset. :param recompute: evaluate even where a saved record holds.
     :param workers: processes. :param trust_legacy: reuse a digest-less ``final_eval.json``
-        (:func:`saved_result`). :param baselines: HC (2 Phase) results already computed by this process,
-        by (config, stream, episodes); filled in.
+        (:func:`saved_result`). :param baselines: heuristic results already computed by this process
+        (:func:`heuristic_result`); filled in.
+    :raises ValueError: if :data:`EQUAL_TERMS` turns out to assume shared knowledge.
     """
     from effcomm.envs.config import GuideScoutConfig
-    from effcomm.evaluation import failure_probability
 
     model = Path(row.path)
     config = GuideScoutConfig(snr_db=row.snr_db, steps_max=row.steps_max, context=row.context)
@@ -206,12 +266,7 @@ def compare(
     if mine is None:
         mine = evaluate_model(model, config, episodes, stream, workers)
     baselines = {} if baselines is None else baselines
-    key = (json.dumps(config.to_dict(), sort_keys=True), stream, episodes)
-    if key not in baselines:
-        hc = failure_probability("hc-2phase", config, episodes, stream, workers=workers).to_dict()
-        baselines[key] = {**hc, **evaluation_stamp(None)}
-    hc = baselines[key]
-    return {
+    record: dict[str, Any] = {
         "path": row.listed,
         "algo": row.algo,
         "recipe": row.recipe,
@@ -225,32 +280,59 @@ def compare(
         "failures": mine["failures"],
         "p_fail": mine["p_fail"],
         "ci95": mine["ci95"],
-        "hc_2phase_failures": hc["failures"],
-        "hc_2phase_p_fail": hc["p_fail"],
-        "beats_hc_2phase": mine["ci95"][1] < hc["p_fail"],
-        "evaluation": {
-            key: mine.get(key)
-            for key in (
-                "source",
-                "legacy",
-                "checkpoint_sha256",
-                "evaluation_version",
-                "hardware",
-                "evaluated",
-                "commit",
-                "dirty",
-            )
-        },
-        "hc_2phase_evaluation": {key: hc.get(key) for key in ("evaluation_version", "hardware", "evaluated")},
     }
+    for spec in (EQUAL_TERMS, SHARED_REFERENCE):
+        hc = heuristic_result(spec, config, episodes, stream, workers, baselines)
+        if spec == EQUAL_TERMS and hc["shared_knowledge"]:
+            raise ValueError(f"{spec} assumes shared knowledge ({hc['shared_knowledge']}), not equal terms")
+        prefix = PREFIXES[spec]
+        record |= {
+            f"{prefix}_spec": spec,
+            f"{prefix}_info": "shared" if hc["shared_knowledge"] else "decentralized",
+            f"{prefix}_failures": hc["failures"],
+            f"{prefix}_p_fail": hc["p_fail"],
+            f"{prefix}_ci95": hc["ci95"],
+            f"beats_{prefix}": mine["ci95"][1] < hc["p_fail"],
+            f"{prefix}_evaluation": {
+                key: hc.get(key)
+                for key in ("evaluation_version", "hardware", "evaluated", "shared_knowledge")
+            },
+        }
+    record["evaluation"] = {
+        key: mine.get(key)
+        for key in (
+            "source",
+            "legacy",
+            "checkpoint_sha256",
+            "evaluation_version",
+            "hardware",
+            "evaluated",
+            "commit",
+            "dirty",
+        )
+    }
+    return record
+
+
+def _verdict(result: dict[str, Any], spec: str) -> str:
+    return "yes" if result[f"beats_{PREFIXES[spec]}"] else "no"
+
+
+def _heuristic_cell(result: dict[str, Any], spec: str) -> str:
+    prefix = PREFIXES[spec]
+    return f"{result[prefix + '_p_fail']:.2e} ({result[prefix + '_failures']})"
 
 
 def markdown(results: list[dict[str, Any]]) -> str:
-    """The results as a Markdown table. :param results: outputs of :func:`compare`."""
+    """The results as a Markdown table: the model, then the best decentralized heuristic on the same
+    episodes (the comparison on equal terms), then HC (2 Phase) with shared knowledge (a reference).
+
+    :param results: outputs of :func:`compare`."""
+    equal, shared = TITLES[EQUAL_TERMS], TITLES[SHARED_REFERENCE]
     lines = [
         "| model | recipe | kind | seed | SNR (dB) | steps_max | held-out stream | P_fail (failures) "
-        "| 95 % CI | HC (2 Phase) | beats HC |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        f"| 95 % CI | {equal} | beats {equal} | {shared} | beats HC (2 Phase), shared knowledge |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         lo, hi = r["ci95"]
@@ -258,8 +340,8 @@ def markdown(results: list[dict[str, Any]]) -> str:
             f"| `{r['path']}` | {r.get('recipe', '')} | {r['kind']} | {r['seed']} | {r['snr_db']:g} | "
             f"{r['steps_max']} | {r['stream']} ({r['episodes']:,} ep.) | "
             f"{r['p_fail']:.2e} ({r['failures']}) | [{lo:.2e}, {hi:.2e}] | "
-            f"{r['hc_2phase_p_fail']:.2e} ({r['hc_2phase_failures']}) | "
-            f"{'yes' if r['beats_hc_2phase'] else 'no'} |"
+            f"{_heuristic_cell(r, EQUAL_TERMS)} | {_verdict(r, EQUAL_TERMS)} | "
+            f"{_heuristic_cell(r, SHARED_REFERENCE)} | {_verdict(r, SHARED_REFERENCE)} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -329,7 +411,8 @@ def record_note(evaluation: dict[str, Any] | None) -> str:
 def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None) -> str:
     """A zoo folder's model card, written from its own files (config.yml, the checkpoint,
     warm_start_evaluations.csv, evaluations.csv, final_eval.json) and, if given, the held-out comparisons
-    with HC (2 Phase): one per index row of the model, i.e. per point it is used at (the point it was
+    with the best decentralized heuristic (on equal terms) and HC (2 Phase) with shared knowledge (a
+    reference): one per index row of the model, i.e. per point it is used at (the point it was
     trained for first). It states what the model is, the command, commit, dates and hardware of its
     training (``hardware`` in config.yml; "hardware not recorded" without), and for every held-out number
     where it was recorded, when and on which hardware.
@@ -399,37 +482,47 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
             if note not in notes:
                 notes.append(note)
             letters.append("abcdefghijklmnopqrstuvwxyz"[notes.index(note)])
+        equal, shared = TITLES[EQUAL_TERMS], TITLES[SHARED_REFERENCE]
         lines += [
             "## Held-out evaluation",
             "",
             f"`python -m agents.zoo_report {' '.join(paths)}`: "
             f"{comparisons[0]['episodes']:,} episodes of stream {comparisons[0]['stream']} (training seed + "
             "3·10⁶, used by no training, selection or figure) at each point the model is listed at in the "
-            'index, HC (2 Phase) on the same episodes; "beats" = the upper end of the model\'s 95 % Wilson '
-            "interval below HC's P_fail:",
+            "index, and two heuristics on the same episodes. On equal terms: HC (Search) with "
+            f"`info=decentralized` (`{EQUAL_TERMS}`), the best heuristic whose guide and scout read only "
+            "their own observations, as this model's do. As a reference, not on equal terms: HC (2 Phase) "
+            f"with the paper's shared knowledge (`{SHARED_REFERENCE}`: the scout knows the gain the guide "
+            'used, the guide reads the scout\'s belief), which shows what that knowledge buys. "beats" = '
+            "the upper end of the model's 95 % Wilson interval below the heuristic's P_fail:",
             "",
-            "| SNR (dB) | steps_max | failures | P_fail | 95 % CI | HC (2 Phase), same episodes | beats HC "
-            "| record |",
-            "|---|---|---|---|---|---|---|---|",
+            f"| SNR (dB) | steps_max | failures | P_fail | 95 % CI | {equal}, same episodes | beats {equal} "
+            f"| {shared}, same episodes | beats HC (2 Phase), shared knowledge | record |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for c, letter in zip(comparisons, letters, strict=True):
             lo, hi = c["ci95"]
             where = " (trained here)" if (c["snr_db"], c["steps_max"]) == trained else ""
             lines.append(
                 f"| {c['snr_db']:g}{where} | {c['steps_max']} | {c['failures']} | {c['p_fail']:.2e} | "
-                f"[{lo:.2e}, {hi:.2e}] | {c['hc_2phase_p_fail']:.2e} ({c['hc_2phase_failures']}) | "
-                f"**{'yes' if c['beats_hc_2phase'] else 'no'}** | {letter} |"
+                f"[{lo:.2e}, {hi:.2e}] | {_heuristic_cell(c, EQUAL_TERMS)} | "
+                f"**{_verdict(c, EQUAL_TERMS)}** | {_heuristic_cell(c, SHARED_REFERENCE)} | "
+                f"{_verdict(c, SHARED_REFERENCE)} | {letter} |"
             )
         lines += ["", "Records:", ""]
         lines += [
             f"* {letter}: {note}." for letter, note in zip("abcdefghijklmnopqrstuvwxyz", notes, strict=False)
         ]
-        hc = [c.get("hc_2phase_evaluation") or {} for c in comparisons]
+        hc = [
+            c.get(f"{PREFIXES[spec]}_evaluation") or {}
+            for c in comparisons
+            for spec in (EQUAL_TERMS, SHARED_REFERENCE)
+        ]
         hc_hw = sorted({hardware_text(h.get("hardware")) for h in hc})
         hc_days = sorted({str(h.get("evaluated"))[:10] for h in hc if h.get("evaluated")})
         lines += [
             "",
-            "HC (2 Phase) has no checkpoint and is evaluated afresh whenever the card is made"
+            "The heuristics have no checkpoint and are evaluated afresh whenever the card is made"
             + (f"; this card's on {', '.join(hc_days)}" if hc_days else "")
             + f"; {'; '.join(hc_hw)}.",
             "",
@@ -506,7 +599,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.episodes < 1 or args.workers < 1:
             raise ValueError("--episodes and --workers must be >= 1")
         results = []
-        baselines: dict[tuple[str, int, int], dict[str, Any]] = {}
+        baselines: dict[BaselineKey, dict[str, Any]] = {}
         for row in rows:
             result = compare(
                 row,

@@ -1,6 +1,7 @@
 """agents.zoo_report: a saved evaluation is reused only while its checkpoint digest, the evaluator's version,
-the episodes and the point still match; a model listed at several points is evaluated at each; its card
-states the training hardware from config.yml or says it was not recorded."""
+the episodes and the point still match; a model listed at several points is evaluated at each; every model
+is compared on equal terms with the best decentralized heuristic and, labelled as such, with HC (2 Phase)'s
+shared knowledge; its card states the training hardware from config.yml or says it was not recorded."""
 
 from __future__ import annotations
 
@@ -15,7 +16,9 @@ import yaml
 import effcomm.evaluation
 from agents.zoo_report import (
     CACHE_NAME,
+    EQUAL_TERMS,
     LEGACY_NOTE,
+    SHARED_REFERENCE,
     compare,
     folder_readme,
     markdown,
@@ -29,10 +32,14 @@ from effcomm.provenance import describe, sha256_file
 ROOT = Path(__file__).resolve().parents[1]
 FOLDER = ROOT / "runs" / "zoo" / "rmaddpg" / "GuideScout-v0_5"  # trained at 0 dB / 45, seed 1
 HOME = GuideScoutConfig(snr_db=0.0, steps_max=45)
+HEURISTICS = [EQUAL_TERMS, SHARED_REFERENCE]  # evaluated, in this order, for every row
 
 
-def _comparison(steps_max: int, failures: int, hc: int) -> dict[str, object]:
-    p, q = failures / 1000, hc / 1000
+def _comparison(steps_max: int, failures: int, hc: int, search: int | None = None) -> dict[str, object]:
+    """A :func:`compare` record with ``failures`` of 1000 for the model, ``hc`` for HC (2 Phase) (shared
+    knowledge) and ``search`` (default ``hc``) for HC (Search), decentralized."""
+    search = hc if search is None else search
+    p, q, r = failures / 1000, hc / 1000, search / 1000
     return {
         "path": "runs/zoo/rmaddpg/GuideScout-v0_5/final_model.zip",
         "algo": "rmaddpg",
@@ -49,7 +56,12 @@ def _comparison(steps_max: int, failures: int, hc: int) -> dict[str, object]:
         "ci95": [p / 2, p * 2],
         "hc_2phase_failures": hc,
         "hc_2phase_p_fail": q,
+        "hc_2phase_info": "shared",
         "beats_hc_2phase": p * 2 < q,
+        "hc_search_failures": search,
+        "hc_search_p_fail": r,
+        "hc_search_info": "decentralized",
+        "beats_hc_search": p * 2 < r,
     }
 
 
@@ -57,23 +69,25 @@ class _Evaluator:
     """Stands in for :func:`effcomm.evaluation.failure_probability` (no model is played): counts the
     calls per policy and returns ``failures`` failures."""
 
-    def __init__(self, failures: int = 3) -> None:
+    def __init__(self, failures: int = 3, heuristics: dict[str, int] | None = None) -> None:
         self.calls: list[str] = []
         self.failures = failures
+        self.heuristics = heuristics or {}
 
     def __call__(
         self, policy: str, config: GuideScoutConfig, episodes: int, seed: int, **_: Any
     ) -> EvalResult:
         self.calls.append(Path(policy).name)
+        failures = self.heuristics.get(policy, self.failures)
         return EvalResult(
             policy=policy,
             snr_db=config.snr_db,
             steps_max=config.steps_max,
             episodes=episodes,
             seed=seed,
-            failures=self.failures,
-            p_fail=self.failures / episodes,
-            ci95=wilson_interval(self.failures, episodes),
+            failures=failures,
+            p_fail=failures / episodes,
+            ci95=wilson_interval(failures, episodes),
             mean_steps=20.0,
             mean_power=1.0,
             max_power=1.0,
@@ -113,7 +127,7 @@ def test_a_stored_evaluation_is_reused_until_the_checkpoint_or_the_version_chang
     monkeypatch.setattr(effcomm.evaluation, "failure_probability", fake)
     row = _row(run_dir, steps_max=40)  # no final_eval.json at this point: evaluated, then kept
     first = compare(row, 64, 3_000_000, False, 1)
-    assert fake.calls == ["final_model.zip", "hc-2phase"] and first["evaluation"]["source"] == CACHE_NAME
+    assert fake.calls == ["final_model.zip", *HEURISTICS] and first["evaluation"]["source"] == CACHE_NAME
     stored = json.loads((run_dir / CACHE_NAME).read_text())["evaluations"]
     assert len(stored) == 1 and stored[0]["checkpoint_sha256"] == sha256_file(run_dir / "final_model.zip")
     assert stored[0]["evaluation_version"] == effcomm.evaluation.EVALUATION_VERSION
@@ -121,7 +135,7 @@ def test_a_stored_evaluation_is_reused_until_the_checkpoint_or_the_version_chang
 
     fake.calls.clear()
     again = compare(row, 64, 3_000_000, False, 1)  # unchanged: reused (HC is always evaluated)
-    assert fake.calls == ["hc-2phase"] and again["failures"] == first["failures"]
+    assert fake.calls == HEURISTICS and again["failures"] == first["failures"]
 
     fake.calls.clear()
     compare(row, 128, 3_000_000, False, 1)  # other episodes: evaluated and kept beside the first
@@ -133,16 +147,16 @@ def test_a_stored_evaluation_is_reused_until_the_checkpoint_or_the_version_chang
     (run_dir / "final_model.zip").write_bytes(b"checkpoint bytes, version B")  # retrained in place
     fake.failures = 5
     changed = compare(row, 64, 3_000_000, False, 1)
-    assert fake.calls == ["final_model.zip", "hc-2phase"] and changed["failures"] == 5
+    assert fake.calls == ["final_model.zip", *HEURISTICS] and changed["failures"] == 5
     assert len(json.loads((run_dir / CACHE_NAME).read_text())["evaluations"]) == 3  # superseded, not added
 
     fake.calls.clear()
     monkeypatch.setattr(effcomm.evaluation, "EVALUATION_VERSION", effcomm.evaluation.EVALUATION_VERSION + 1)
     compare(row, 64, 3_000_000, False, 1)  # the evaluator changed: evaluated again
-    assert fake.calls == ["final_model.zip", "hc-2phase"]
+    assert fake.calls == ["final_model.zip", *HEURISTICS]
     fake.calls.clear()
     compare(row, 64, 3_000_000, True, 1)  # --recompute
-    assert fake.calls == ["final_model.zip", "hc-2phase"]
+    assert fake.calls == ["final_model.zip", *HEURISTICS]
 
 
 def test_a_final_eval_without_a_digest_is_reused_only_on_trust(
@@ -159,7 +173,7 @@ def test_a_final_eval_without_a_digest_is_reused_only_on_trust(
     fake = _Evaluator()
     monkeypatch.setattr(effcomm.evaluation, "failure_probability", fake)
     result = compare(_row(run_dir), 64, 3_000_000, False, 1, trust_legacy=True)
-    assert fake.calls == ["hc-2phase"] and result["evaluation"]["legacy"]
+    assert fake.calls == HEURISTICS and result["evaluation"]["legacy"]
     assert LEGACY_NOTE in folder_readme(run_dir, [result])
 
     stamped = {**legacy, "checkpoint_sha256": sha256_file(model), "evaluation_version": 1}
@@ -219,6 +233,7 @@ def test_readme_and_table_list_every_point_the_model_is_used_at() -> None:
     assert [line.split("|")[2].strip() for line in table] == ["45", "40", "55"]  # trained point first
     assert "(trained here)" in table[0] and "(trained here)" not in table[1] + table[2]
     assert table[0].split("|")[7].strip() == "**yes**" and table[2].split("|")[7].strip() == "**no**"
+    assert [line.split("|")[9].strip() for line in table] == ["yes", "yes", "no"]  # the shared reference
     assert "recipe `default`" in text.splitlines()[0]
     md = markdown(rows).splitlines()
     assert "| SNR (dB) | steps_max |" in md[0] and len(md) == 2 + len(rows)
@@ -251,3 +266,55 @@ def test_a_resumed_runs_readme_names_every_leg() -> None:
 def test_a_card_without_context_evaluates_without_it() -> None:
     text = folder_readme(ROOT / "runs" / "zoo" / "rmaddpg" / "GuideScoutNoContext-v0_2", [])
     assert "--steps-max 45 --no-context --episodes 100000 --seed 3000001" in text
+
+
+def test_the_equal_terms_comparison_is_the_best_decentralized_heuristic_and_the_shared_one_a_reference(
+    run_dir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # on 64 episodes: the model fails 3 times (Wilson upper end 0.13), HC (2 Phase) with shared knowledge
+    # 20 times (0.31), decentralized HC (Search) 5 times (0.08): it beats only the shared reference
+    fake = _Evaluator(failures=3, heuristics={EQUAL_TERMS: 5, SHARED_REFERENCE: 20})
+    monkeypatch.setattr(effcomm.evaluation, "failure_probability", fake)
+    baselines: dict[Any, Any] = {}
+    result = compare(_row(run_dir, steps_max=40), 64, 3_000_000, False, 1, baselines=baselines)
+    assert EQUAL_TERMS == "hc-search" and SHARED_REFERENCE == "hc-2phase"
+    assert result["hc_search_info"] == "decentralized" and result["hc_2phase_info"] == "shared"
+    assert result["hc_search_evaluation"]["shared_knowledge"] == ""
+    assert "gain" in result["hc_2phase_evaluation"]["shared_knowledge"]
+    assert result["hc_search_failures"] == 5 and result["hc_2phase_failures"] == 20
+    assert tuple(result["hc_search_ci95"]) == tuple(wilson_interval(5, 64))
+    assert result["beats_hc_2phase"] and not result["beats_hc_search"]
+
+    # each heuristic once per (spec, point, stream, episodes) in a process
+    fake.calls.clear()
+    compare(_row(run_dir, steps_max=40), 64, 3_000_000, False, 1, baselines=baselines)
+    assert fake.calls == []
+    compare(_row(run_dir, steps_max=45), 64, 3_000_000, False, 1, baselines=baselines)  # another point
+    assert fake.calls == ["final_model.zip", *HEURISTICS] and len(baselines) == 4
+
+    card = folder_readme(run_dir, [result])
+    header = next(line for line in card.splitlines() if line.startswith("| SNR (dB)"))
+    cells = [c.strip() for c in header.strip("|").split("|")]
+    assert cells[5:9] == [
+        "HC (Search), decentralized, same episodes",
+        "beats HC (Search), decentralized",
+        "HC (2 Phase), shared knowledge (reference), same episodes",
+        "beats HC (2 Phase), shared knowledge",
+    ]
+    row = next(line for line in card.splitlines() if line.startswith("| 0 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[5:9] == [f"{5 / 64:.2e} (5)", "**no**", f"{20 / 64:.2e} (20)", "yes"]
+    assert "not on equal terms" in card
+    head = markdown([result]).splitlines()[0]
+    assert head.index("beats HC (Search), decentralized") < head.index("HC (2 Phase), shared knowledge")
+
+
+def test_an_equal_terms_baseline_that_assumes_shared_knowledge_is_refused(
+    run_dir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import agents.zoo_report
+
+    monkeypatch.setattr(effcomm.evaluation, "failure_probability", _Evaluator())
+    monkeypatch.setattr(agents.zoo_report, "EQUAL_TERMS", "hc-search:info=shared")
+    with pytest.raises(ValueError, match="shared knowledge"):
+        compare(_row(run_dir, steps_max=40), 64, 3_000_000, False, 1)
