@@ -1,27 +1,43 @@
-"""Complex AWGN channel with a per-use power constraint (paper Sec. III).
+"""The channel between the guide and the scout: one interface, :class:`Channel`, and its channels.
 
-The guide transmits one complex symbol ``m`` per step; the scout receives
+The guide transmits one complex symbol ``m`` per step under the per-use power constraint |m|² ≤ 1,
+enforced by the projection ``P`` onto the unit disk (:func:`project_unit_disk`, the one projection of
+the project). A channel is the map from ``P(m)`` to the received ``m̂`` given one step's *realisation*,
+the random draw of that step:
 
-    m̂ = P(m) + z,    z ~ CN(0, σ_z²)   (Re z and Im z each ~ N(0, σ_z²/2)),
+* :class:`AWGNChannel` (paper Sec. III): ``m̂ = P(m) + z``, ``z ~ CN(0, σ_z²)``; the realisation is ``z``.
+* :class:`RayleighChannel`: ``m̂ = h·P(m) + z`` with ``h ~ CN(0, 1)`` (E|h|² = 1, so the SNR is the
+  average SNR), drawn every step (``fading="fast"``) or once per episode (``fading="block"``); the
+  realisation is ``(h, z)``. With ``csi=True`` the scout (the receiver) observes h, else it does not.
+* :class:`BinarySymmetricChannel` and :class:`BinaryErasureChannel` (Sionna's names): ``bits`` binary
+  channel uses a step. The guide's message is ``bits`` real numbers whose signs ``x ∈ {−1, +1}`` are sent
+  (there is no power constraint: every use carries one unit-energy bit); the BSC flips each with
+  probability ``pb`` (m̂ = ±x), the BEC erases each with probability ``pb`` (m̂ = x or 0). The realisation
+  is the flip (erasure) mask, drawn from the environment's standard normals as ``ε < Φ⁻¹(pb)``.
 
-where ``P`` projects onto the unit disk, enforcing the per-channel-use constraint |m|² ≤ 1, and
-``SNR = 10·log10(1/σ_z²)`` dB.
+In every channel ``σ_z² = 10^(−SNR/10)`` for the unit power budget (:func:`noise_variance`, and per axis
+:func:`noise_std_per_axis`: the one formula for σ_z). The environment owns the randomness: it draws
+standard normals from its episode streams (:mod:`effcomm.envs.streams`) and the channel turns them into a
+:class:`Realisation` (:meth:`Channel.realisation`); :meth:`Channel.apply` is then the one function that
+maps ``(m, realisation)`` to ``m̂``, with ``xp=numpy`` on complex arrays (what the game applies) and with
+``xp=torch`` on real ``(..., 2)`` tensors (Re, Im) (the learner's differentiable channel layer, Eq. 13,
+:mod:`effcomm.torch_channel`, through which gradients flow back into the transmitter).
 
-There is one definition, :class:`AWGNChannel`, with a numpy face (:meth:`AWGNChannel.apply`, the
-reference the tests check the environments against; the batched game :mod:`effcomm.envs.game`, which
-the evaluator plays, applies the same :func:`project_unit_disk` and adds the noise of its episode
-streams itself, scaled by :attr:`AWGNChannel.noise_std_per_axis`), and a differentiable torch face
-(:meth:`AWGNChannel.apply_torch`, wrapped as the module :class:`effcomm.torch_channel.AWGNChannelLayer`)
-whose noise is reparameterised (``z = (σ_z/√2)·ε`` with ε a standard normal supplied by the caller or
-drawn), so gradients flow from m̂ back into the transmitter. Complex symbols are plain complex numpy
-arrays; in torch they are real tensors whose last axis is (Re, Im).
+What each end is told: the receiver's side information is :meth:`Channel.receiver_info` (``{"h": h}`` for
+a Rayleigh channel with CSI, nothing otherwise); the guide is never told the realisation. A heuristic
+asks :meth:`Channel.coherent_gain` for the per-use gain its estimator may use (``|h|²``, or 1 on AWGN) and
+the channel refuses, with a one-line ``ValueError``, where a coherent estimator cannot work (a fading
+channel without CSI). Names follow Sionna's where they serve: ``no`` is the noise variance σ_z² (Sionna's
+``AWGN`` layer's ``no``), ``ebno_db``-style dB values are plain floats here (``snr_db``).
+
+:func:`make_channel` builds a config's channel (``GuideScoutConfig.channel`` and its parameters).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 
@@ -31,6 +47,19 @@ if TYPE_CHECKING:  # torch is only needed for the differentiable face
 SNR_DB_MIN = -60.0
 SNR_DB_MAX = 60.0
 _INSIDE = 1.0 - 4.0 * np.finfo(np.float64).eps
+_SQRT_HALF = math.sqrt(0.5)
+#: The standard deviation of Re h and of Im h of a Rayleigh gain ``h ~ CN(0, 1)``:
+#: ``h = FADING_STD·(ε_re + j ε_im)``.
+FADING_STD = _SQRT_HALF
+
+#: The channels a config can name (``GuideScoutConfig.channel``).
+ChannelName = Literal["awgn", "rayleigh", "bsc", "bec"]
+#: How often a Rayleigh channel's gain is drawn.
+Fading = Literal["fast", "block"]
+CHANNEL_NAMES: tuple[str, ...] = ("awgn", "rayleigh", "bsc", "bec")
+#: The most channel uses (bits) a step of a binary channel may have.
+BITS_MAX = 64
+FADING_KINDS: tuple[str, ...] = ("fast", "block")
 
 
 def validate_snr_db(snr_db: float) -> float:
@@ -50,34 +79,228 @@ def validate_snr_db(snr_db: float) -> float:
 
 
 def noise_variance(snr_db: float) -> float:
-    """σ_z² = 10^(-SNR/10) for a unit power budget (paper Sec. III).
+    """σ_z² = 10^(-SNR/10) for a unit power budget (paper Sec. III); Sionna's ``no``.
 
-    :param snr_db: signal-to-noise ratio in dB.
+    :param snr_db: signal-to-noise ratio in dB (the average SNR on a fading channel).
     """
     return 10.0 ** (-validate_snr_db(snr_db) / 10.0)
 
 
-def project_unit_disk(m: np.ndarray) -> np.ndarray:
-    """Project complex symbols onto the unit disk, so that |m|² ≤ 1 holds exactly.
+def noise_std_per_axis(snr_db: Any) -> Any:
+    """σ_z/√2 = √(10^(−SNR/10)/2), the standard deviation of Re z and of Im z: the one formula for σ_z.
 
-    Symbols already inside are returned unchanged; symbols outside are scaled to modulus one.
+    A Python number gives a float (computed with :mod:`math`), an array one value per entry (with numpy),
+    each exactly as the game has always computed it.
 
-    :param m: complex array of transmitted symbols.
+    :param snr_db: SNR in dB, a number or an array (e.g. each row's SNR with ``snr_db_range``).
     """
+    if isinstance(snr_db, int | float | np.floating) and not isinstance(snr_db, bool):
+        return math.sqrt(10.0 ** (-float(snr_db) / 10.0) / 2.0)
+    return np.sqrt(10.0 ** (-np.asarray(snr_db, dtype=np.float64) / 10.0) / 2.0)
+
+
+def project_unit_disk(m: Any, xp: Any = np) -> Any:
+    """P: project symbols onto the unit disk, so that |m|² ≤ 1 holds (the one projection).
+
+    With ``xp=numpy`` (the default) ``m`` is complex; symbols inside are returned unchanged and symbols
+    outside are scaled to a hair below modulus one, so that rounding never leaves |m|² above 1. With
+    ``xp=torch`` ``m`` is a real ``(..., 2)`` tensor (Re, Im) and the projection is ``m / max(|m|, 1)``,
+    differentiable.
+
+    :param m: transmitted symbols. :param xp: array namespace, ``numpy`` or ``torch``.
+    """
+    if xp is not np:
+        return m / xp.clamp(xp.linalg.vector_norm(m, dim=-1, keepdim=True), min=1.0)
     m = np.asarray(m, dtype=np.complex128)
     power = m.real * m.real + m.imag * m.imag
-    # Scale by a hair less than 1/|m| so that rounding can never leave |m|² above 1.
+    if not (power > 1.0).any():  # nothing to project (NaN included: it stays NaN either way)
+        return m
     scale = np.where(power > 1.0, _INSIDE / np.sqrt(np.maximum(power, 1.0)), 1.0)
     return m * scale
 
 
+def complex_normal(eps: np.ndarray, std_per_axis: Any = _SQRT_HALF) -> np.ndarray:
+    """``s·(ε_re + j ε_im)`` from standard normals whose last axis is 2 (a CN(0, 2s²) draw).
+
+    Each part is the single product ``s·ε`` (no complex multiplication), so the AWGN noise is exactly the
+    per-axis ``(σ_z/√2)·ε`` the game has always added.
+
+    :param eps: real standard normals ``(..., 2)``. :param std_per_axis: s, a number or one per row.
+    """
+    eps = np.asarray(eps, dtype=np.float64)
+    out = np.empty(eps.shape[:-1], dtype=np.complex128)
+    out.real = std_per_axis * eps[..., 0]
+    out.imag = std_per_axis * eps[..., 1]
+    return out
+
+
 @dataclass(frozen=True)
-class AWGNChannel:
-    """Complex AWGN channel ``m̂ = P(m) + z`` with ``z ~ CN(0, σ_z²)`` (paper Sec. III).
+class Realisation:
+    """One step's draw of the channel, for every row.
+
+    numpy: complex arrays ``(n,)``; torch: real tensors ``(..., 2)`` (Re, Im).
+
+    :param z: the noise ``z ~ CN(0, σ_z²)``.
+    :param h: the fading gain (None on AWGN).
+    """
+
+    z: Any
+    h: Any = None
+    #: The binary channels' mask ``(n, bits)``: the flipped (BSC) or erased (BEC) uses.
+    mask: Any = None
+
+
+class Channel:
+    """The channel interface (module docstring). A new channel is one subclass plus its heuristic
+    receivers; the game, the wrappers and the learners use only these members.
+
+    :attr name: the config's name of the channel.
+    :attr fading: ``None`` (no gain), ``"fast"`` (standard normals for h every step) or ``"block"``
+        (once per episode): what the environment draws besides z.
+    :attr csi: whether the receiver observes the gain h.
+    """
+
+    name: ClassVar[str]
+    fading: Fading | None = None
+    csi: bool = False
+    snr_db: float
+    #: Real channel uses a step for a binary channel (the message is ``(n, bits)`` reals), 0 for a
+    #: complex channel (the message is one complex symbol a row).
+    bits: int = 0
+
+    @property
+    def normals_per_step(self) -> int:
+        """Standard normals a row of the environment's main stream gives each step: 2 (Re z, Im z), or one
+        per bit for a binary channel."""
+        return self.bits or 2
+
+    @property
+    def realisation_key(self) -> str:
+        """The observation key of the step's main realisation: ``"noise"`` (z), or the binary channels'
+        ``"flips"`` / ``"erasures"``."""
+        return "noise"
+
+    @property
+    def noise_var(self) -> float:
+        """σ_z², the total (complex) noise variance (Sionna's ``no``)."""
+        return noise_variance(self.snr_db)
+
+    @property
+    def no(self) -> float:
+        """σ_z² under Sionna's name."""
+        return self.noise_var
+
+    @property
+    def noise_std_per_axis(self) -> float:
+        """σ_z/√2, the standard deviation of Re z and of Im z."""
+        return float(noise_std_per_axis(float(self.snr_db)))
+
+    def realisation(self, eps_z: np.ndarray, eps_h: np.ndarray | None, std: Any = None) -> Realisation:
+        """The step's realisation from the environment's standard normals.
+
+        :param eps_z: ``(n, 2)`` standard normals of the noise.
+        :param eps_h: ``(n, 2)`` standard normals of the gain (None for a channel without fading).
+        :param std: σ_z/√2, a number or one per row (default: this channel's).
+        """
+        sd = self.noise_std_per_axis if std is None else std
+        h = None
+        if self.fading is not None:
+            if eps_h is None:
+                raise ValueError(f"the {self.name} channel needs the gain's normals")
+            h = complex_normal(eps_h)
+        return Realisation(z=complex_normal(eps_z, sd), h=h)
+
+    def apply(self, m: Any, realisation: Realisation | Any, xp: Any = np) -> Any:
+        """m̂ from the transmitted ``m`` and the step's realisation (the one channel function).
+
+        :param m: numpy complex ``(n,)`` symbols, or a torch ``(..., 2)`` tensor with ``xp=torch``;
+            projected onto the unit disk.
+        :param realisation: a :class:`Realisation` (on AWGN the noise ``z`` alone is accepted too).
+        :param xp: ``numpy`` or ``torch``.
+        """
+        raise NotImplementedError
+
+    def receiver_info(self, realisation: Realisation) -> dict[str, Any]:
+        """What the scout is told besides m̂ at this step: ``{"h": h}`` with CSI, else ``{}``.
+
+        :param realisation: the step's realisation.
+        """
+        return {"h": realisation.h} if self.csi and realisation.h is not None else {}
+
+    def require_coherent(self, scheme: str) -> None:
+        """Refuse, in one line, a coherent heuristic receiver on a fading channel without receiver CSI.
+
+        :param scheme: the scheme asking (for the message).
+        :raises ValueError: fading without CSI.
+        """
+        if self.bits:
+            raise ValueError(
+                f"{scheme} sends complex symbols: the {self.describe()} channel sends bits "
+                "(no quantized receiver of it is built)"
+            )
+        if self.fading is not None and not self.csi:
+            raise ValueError(
+                f"{scheme} needs the fading gain at the scout: the {self.describe()} channel gives none "
+                "(use csi=True / drop --no-csi)"
+            )
+
+    def require_awgn(self, scheme: str, why: str) -> None:
+        """Refuse, in one line, a scheme that is written for the AWGN channel only.
+
+        :param scheme: the scheme. :param why: the reason, for the message.
+        :raises ValueError: any other channel.
+        """
+        if self.name != "awgn":
+            raise ValueError(f"{scheme} runs on the AWGN channel only ({why}); got {self.describe()}")
+
+    def coherent_gain(self, h: np.ndarray | None, scheme: str) -> np.ndarray | None:
+        """What a coherent heuristic receiver (HC's equalise-and-estimate) needs: None on a channel
+        without fading (every use has the nominal precision), else ``h`` itself (the scout divides m̂ by h
+        and weighs the estimate by ``|h|²``).
+
+        :param h: the scout's observed gains (``ScoutObservation.h``), or None.
+        :param scheme: the scheme asking (for the refusal's message).
+        :raises ValueError: one line, where the receiver is not told h (no CSI).
+        """
+        self.require_coherent(scheme)
+        if self.fading is None:
+            return None
+        if h is None:
+            raise ValueError(f"{scheme}: the scout's observation carries no fading gain h")
+        return np.asarray(h)
+
+    def describe(self) -> str:
+        """A short human-readable name, e.g. ``"rayleigh (fast, CSI)"``."""
+        return self.name
+
+
+def equalise(mhat: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A coherent receiver's zero-forcing step: ``(m̂/h, |h|²)``. ``m̂/h = P(m) + z/h``, whose noise has
+    ``|h|²`` times less precision than z's, so an estimator of AWGN weighs this use by ``|h|²``.
+
+    :param mhat: received symbols ``(n,)``. :param h: the gains the receiver was told ``(n,)``.
+    """
+    gain2 = h.real * h.real + h.imag * h.imag
+    # A gain of exactly 0 (probability 0) carries nothing: its estimate gets weight 0, not NaN.
+    safe = np.where(gain2 > 0.0, h, 1.0)
+    return mhat / safe, gain2
+
+
+def _pairs_mul(h: Any, x: Any, xp: Any) -> Any:
+    """Complex product of ``(..., 2)`` (Re, Im) tensors."""
+    re = h[..., 0:1] * x[..., 0:1] - h[..., 1:2] * x[..., 1:2]
+    im = h[..., 0:1] * x[..., 1:2] + h[..., 1:2] * x[..., 0:1]
+    return xp.cat([re, im], dim=-1)
+
+
+@dataclass(frozen=True)
+class AWGNChannel(Channel):
+    """Complex AWGN channel ``m̂ = P(m) + z`` with ``z ~ CN(0, σ_z²)`` (paper Sec. III); Sionna's ``AWGN``.
 
     :param snr_db: SNR = 10·log10(1/σ_z²) in dB, within [-60, 60].
     """
 
+    name: ClassVar[str] = "awgn"
     snr_db: float = 0.0
 
     def __post_init__(self) -> None:
@@ -87,11 +310,6 @@ class AWGNChannel:
     def noise_var(self) -> float:
         """σ_z², the total (complex) noise variance."""
         return 10.0 ** (-self.snr_db / 10.0)
-
-    @property
-    def noise_std_per_axis(self) -> float:
-        """σ_z/√2, the standard deviation of Re z and of Im z."""
-        return math.sqrt(self.noise_var / 2.0)
 
     def noise_from_normals(self, eps: np.ndarray) -> np.ndarray:
         """Complex noise ``z = (σ_z/√2)(ε_re + j ε_im)`` from standard normals whose last axis is 2.
@@ -109,13 +327,15 @@ class AWGNChannel:
         """
         return self.noise_from_normals(rng.standard_normal((*shape, 2)))
 
-    def apply(self, m: np.ndarray, noise: np.ndarray) -> np.ndarray:
-        """numpy face: ``m̂ = P(m) + z`` for a given complex noise realisation ``z``.
+    def apply(self, m: Any, realisation: Realisation | Any, xp: Any = np) -> Any:
+        """``m̂ = P(m) + z`` (numpy: complex; torch: ``(..., 2)`` tensors).
 
-        :param m: complex transmitted symbols (any modulus; projected onto the unit disk).
-        :param noise: complex noise samples ``z`` of the same shape (e.g. from :meth:`sample_noise`).
+        :param m: transmitted symbols (any modulus; projected onto the unit disk).
+        :param realisation: the step's :class:`Realisation`, or its noise ``z`` itself.
+        :param xp: ``numpy`` or ``torch``.
         """
-        return project_unit_disk(m) + noise
+        z = realisation.z if isinstance(realisation, Realisation) else realisation
+        return project_unit_disk(m, xp) + z
 
     def apply_torch(self, m: torch.Tensor, eps: torch.Tensor | None = None) -> torch.Tensor:
         """torch face: differentiable ``m̂ = P(m) + (σ_z/√2)·ε`` (reparameterised noise).
@@ -125,9 +345,178 @@ class AWGNChannel:
         """
         import torch
 
-        mag = torch.linalg.vector_norm(m, dim=-1, keepdim=True)
-        projected = m / torch.clamp(mag, min=1.0)
         if eps is None:
             eps = torch.randn_like(m)
-        return projected + self.noise_std_per_axis * eps
+        return self.apply(m, Realisation(z=self.noise_std_per_axis * eps), xp=torch)
 
+
+@dataclass(frozen=True)
+class RayleighChannel(Channel):
+    """Flat Rayleigh fading ``m̂ = h·P(m) + z``, ``h ~ CN(0, 1)``, ``z ~ CN(0, σ_z²)`` (Sionna's
+    ``RayleighBlockFading`` with one tap, followed by ``AWGN``). ``snr_db`` is the average SNR
+    ``E|h|²/σ_z²`` = 1/σ_z².
+
+    :param snr_db: average SNR in dB, within [-60, 60].
+    :param fading: ``"fast"``: a new h every step; ``"block"``: one h for the whole episode.
+    :param csi: the scout observes h (receiver CSI); the guide never does.
+    """
+
+    name: ClassVar[str] = "rayleigh"
+    snr_db: float = 0.0
+    fading: Fading = "fast"
+    csi: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "snr_db", validate_snr_db(self.snr_db))
+        if self.fading not in FADING_KINDS:
+            raise ValueError(f"fading must be one of {', '.join(FADING_KINDS)}, got {self.fading!r}")
+        if not isinstance(self.csi, bool):
+            raise ValueError(f"csi must be a bool, got {self.csi!r}")
+
+    def apply(self, m: Any, realisation: Realisation | Any, xp: Any = np) -> Any:
+        """``m̂ = h·P(m) + z`` (numpy: complex; torch: ``(..., 2)`` tensors).
+
+        :param m: transmitted symbols. :param realisation: the step's ``(h, z)``. :param xp: numpy or torch.
+        """
+        if not isinstance(realisation, Realisation) or realisation.h is None:
+            raise ValueError("the rayleigh channel's realisation is (h, z): give a Realisation with h")
+        x = project_unit_disk(m, xp)
+        if xp is np:
+            return realisation.h * x + realisation.z
+        return _pairs_mul(realisation.h, x, xp) + realisation.z
+
+    def describe(self) -> str:
+        return f"rayleigh ({self.fading}, {'CSI' if self.csi else 'no CSI'})"
+
+
+@dataclass(frozen=True)
+class _Binary(Channel):
+    """``bits`` binary channel uses a step (the base of the BSC and the BEC): the signs of the message's
+    ``bits`` reals are sent, ``x = +1`` where ``m ≥ 0`` and ``−1`` elsewhere.
+
+    :param bits: channel uses a step, 1 … :data:`BITS_MAX`.
+    :param pb: the flip (BSC) or erasure (BEC) probability, within [0, 1].
+    """
+
+    name: ClassVar[str] = "binary"
+    bits: int = 8
+    pb: float = 0.1
+    snr_db: float = 0.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.bits, bool) or not isinstance(self.bits, int | np.integer):
+            raise ValueError(f"bits must be an integer within [1, {BITS_MAX}], got {self.bits!r}")
+        if not 1 <= int(self.bits) <= BITS_MAX:
+            raise ValueError(f"bits must be an integer within [1, {BITS_MAX}], got {self.bits!r}")
+        object.__setattr__(self, "bits", int(self.bits))
+        object.__setattr__(self, "pb", validate_probability(self.pb))
+
+    @property
+    def noise_var(self) -> float:
+        raise ValueError(f"the {self.describe()} channel has no noise variance (it sends bits)")
+
+    def realisation(self, eps_z: np.ndarray, eps_h: np.ndarray | None, std: Any = None) -> Realisation:
+        """The mask ``ε < Φ⁻¹(pb)`` of the step's ``(n, bits)`` standard normals (each use with
+        probability ``pb``). :param eps_z: ``(n, bits)`` normals. :param eps_h: unused. :param std: unused."""
+        return Realisation(z=None, mask=np.asarray(eps_z) < _normal_quantile(self.pb))
+
+    def signs(self, m: Any, xp: Any = np) -> Any:
+        """``x = +1`` where ``m ≥ 0``, else ``−1``; with ``xp=torch`` a straight-through estimate (the sign
+        forward, the identity's gradient backward), so a learner's gradient can reach the transmitter.
+
+        :param m: ``(n, bits)`` reals. :param xp: numpy or torch.
+        """
+        if xp is np:
+            return np.where(np.asarray(m, dtype=np.float64) >= 0.0, 1.0, -1.0)
+        hard = xp.where(m >= 0, xp.ones_like(m), -xp.ones_like(m))
+        return m + (hard - m).detach()
+
+    def describe(self) -> str:
+        return f"{self.name} ({self.bits} bits, pb={self.pb:g})"
+
+
+@dataclass(frozen=True)
+class BinarySymmetricChannel(_Binary):
+    """The binary symmetric channel (Sionna's ``BinarySymmetricChannel``, bipolar): each of the ``bits`` uses
+    is flipped with probability ``pb``, ``m̂ = x·(1 − 2f)``.
+
+    :param bits: channel uses a step. :param pb: the crossover probability.
+    """
+
+    name: ClassVar[str] = "bsc"
+
+    @property
+    def realisation_key(self) -> str:
+        return "flips"
+
+    def apply(self, m: Any, realisation: Realisation | Any, xp: Any = np) -> Any:
+        """``m̂ = x·(1 − 2f)``: the signs, the flipped ones negated (numpy or torch ``(n, bits)``)."""
+        f = realisation.mask if isinstance(realisation, Realisation) else realisation
+        x = self.signs(m, xp)
+        if xp is np:
+            return np.where(f, -x, x)
+        return x * (1.0 - 2.0 * f.to(x.dtype))
+
+
+@dataclass(frozen=True)
+class BinaryErasureChannel(_Binary):
+    """The binary erasure channel (Sionna's ``BinaryErasureChannel``, bipolar): each of the ``bits`` uses is
+    erased with probability ``pb``, ``m̂ = x·(1 − e)`` (0: erased).
+
+    :param bits: channel uses a step. :param pb: the erasure probability.
+    """
+
+    name: ClassVar[str] = "bec"
+
+    @property
+    def realisation_key(self) -> str:
+        return "erasures"
+
+    def apply(self, m: Any, realisation: Realisation | Any, xp: Any = np) -> Any:
+        """``m̂ = x·(1 − e)``: the signs, the erased ones 0 (numpy or torch ``(n, bits)``)."""
+        e = realisation.mask if isinstance(realisation, Realisation) else realisation
+        x = self.signs(m, xp)
+        if xp is np:
+            return np.where(e, 0.0, x)
+        return x * (1.0 - e.to(x.dtype))
+
+
+def validate_probability(pb: Any) -> float:
+    """``pb`` as a float within [0, 1], or a one-line ``ValueError``. :param pb: a probability."""
+    try:
+        value = float(pb)
+    except (TypeError, ValueError):
+        raise ValueError(f"pb must be a probability within [0, 1], got {pb!r}") from None
+    if isinstance(pb, bool) or not 0.0 <= value <= 1.0:  # NaN fails the comparison too
+        raise ValueError(f"pb must be a probability within [0, 1], got {pb!r}")
+    return value
+
+
+def _normal_quantile(p: float) -> float:
+    """Φ⁻¹(p), with Φ⁻¹(0) = −∞ and Φ⁻¹(1) = +∞ (a mask then never / always set)."""
+    if p <= 0.0:
+        return -math.inf
+    if p >= 1.0:
+        return math.inf
+    from statistics import NormalDist
+
+    return NormalDist().inv_cdf(p)
+
+
+def make_channel(config: Any, snr_db: float | None = None) -> Channel:
+    """The channel a :class:`~effcomm.envs.config.GuideScoutConfig` names.
+
+    :param config: the game's parameters (``channel``, ``snr_db``, ``fading``, ``csi``).
+    :param snr_db: the SNR to use instead of the config's (e.g. a row's SNR drawn from ``snr_db_range``).
+    """
+    snr = config.snr_db if snr_db is None else snr_db
+    name = getattr(config, "channel", "awgn")
+    if name == "awgn":
+        return AWGNChannel(snr)
+    if name == "rayleigh":
+        return RayleighChannel(snr, fading=config.fading, csi=config.csi)
+    if name == "bsc":
+        return BinarySymmetricChannel(bits=config.bits, pb=config.pb)
+    if name == "bec":
+        return BinaryErasureChannel(bits=config.bits, pb=config.pb)
+    raise ValueError(f"unknown channel {name!r}; choose one of {', '.join(CHANNEL_NAMES)}")

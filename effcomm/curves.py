@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from effcomm.envs.config import GuideScoutConfig
+from effcomm.envs.config import GuideScoutConfig, config_columns
 from effcomm.evaluation import EvalResult, failure_probability, stopping_rule
 from effcomm.io import atomic_write, atomic_write_text
 from effcomm.stopping import StoppingRule
@@ -155,7 +155,7 @@ class CurvePoint:
     def to_dict(self) -> dict[str, Any]:
         """The row's values by :data:`CURVES_CSV_FIELDS` (and the game's other parameters)."""
         r = self.result
-        d = {**r.config, **r.to_dict()}
+        d = {**config_columns(r.config), **r.to_dict()}
         d["ci95_lo"], d["ci95_hi"] = r.ci95
         del d["ci95"], d["config"]
         d["eval_seed"] = d.pop("seed")
@@ -343,7 +343,7 @@ def results_csv(results: Sequence[EvalResult], fields: Sequence[str] = CSV_FIELD
     writer = csv.writer(buf)
     writer.writerow(fields)
     for r in results:
-        d = {**r.config, **r.to_dict()}
+        d = {**config_columns(r.config), **r.to_dict()}
         d["ci95_lo"], d["ci95_hi"] = r.ci95
         writer.writerow([d[f] for f in fields])
     return buf.getvalue()

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from effcomm.channel import noise_std_per_axis
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.io import atomic_write
 
@@ -36,6 +37,15 @@ from effcomm.io import atomic_write
 DEFAULT_SIZE = (640, 320)
 #: Frames per second of ``render()`` videos (``metadata["render_fps"]``) and of ``--gif`` animations.
 RENDER_FPS = 4
+
+
+def _channel_note(config: GuideScoutConfig) -> str:
+    """``""`` on AWGN (the frames as they always were), else the channel (``", rayleigh (fast, CSI)"``)."""
+    if config.channel == "awgn":
+        return ""
+    from effcomm.channel import make_channel
+
+    return ", " + make_channel(config).describe()
 
 
 @dataclass
@@ -102,7 +112,8 @@ class FrameRenderer:
         self._zooms = [self._make_zoom(corner) for corner in ((0, 0), (1, 0), (0, 1), (1, 1))]
 
         ax = self.ax_msg
-        sd = float(np.sqrt(config.max_noise_var / 2.0))
+        lowest = config.snr_db if config.snr_db_range is None else config.snr_db_range[0]
+        sd = float(noise_std_per_axis(float(lowest)))  # the noisiest episode's σ_z/√2
         lim = float(min(1.25 + 3.0 * sd, 8.0))
         ax.add_patch(Circle((0.0, 0.0), 1.0, fill=False, ls=":", ec="k", lw=0.8))
         ax.axhline(0.0, color="0.85", lw=0.5)
@@ -160,11 +171,11 @@ class FrameRenderer:
             self._sent.set_data([m.real], [m.imag])
             self._recv.set_data([mh.real], [mh.imag])
             self._link.set_data([m.real, mh.real], [m.imag, mh.imag])
-            text = f"step {frame.t}: |m|² = {abs(m) ** 2:.2f}, SNR {c.snr_db:g} dB"
+            text = f"step {frame.t}: |m|² = {abs(m) ** 2:.2f}, SNR {c.snr_db:g} dB{_channel_note(c)}"
         else:
             for artist in (self._sent, self._recv, self._link):
                 artist.set_data([], [])
-            text = f"no message yet, SNR {c.snr_db:g} dB"
+            text = f"no message yet, SNR {c.snr_db:g} dB{_channel_note(c)}"
         self._msg_title.set_text(text)
         self.canvas.restore_region(self._background)
         for artist in self._dynamic:
@@ -252,9 +263,8 @@ class EpisodeRecorder:
         if t > self._t:
             if t > 0:
                 mhat = complex(game.mhat[0])
-                eps = getattr(game, "last_eps", None)
-                sd = game.channel.noise_std_per_axis
-                sent = mhat - complex(sd * eps[0, 0], sd * eps[0, 1]) if eps is not None else mhat
+                sent_now = getattr(game, "last_sent", None)  # P(m) as the channel received it
+                sent = complex(sent_now[0]) if sent_now is not None else mhat
                 self._sent.append(sent)
                 self._recv.append(mhat)
                 self._path.append(p)
@@ -332,6 +342,11 @@ class GameRenderer:
     """
 
     def __init__(self, config: GuideScoutConfig, size: tuple[int, int] = DEFAULT_SIZE) -> None:
+        from effcomm.channel import make_channel
+
+        channel = make_channel(config)
+        if channel.bits:
+            raise ValueError(f"rendering draws complex symbols; the {channel.describe()} channel sends bits")
         self.recorder = EpisodeRecorder(config)
         self.drawer = FrameRenderer(config, size=size)
 

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from effcomm.curves import CSV_FIELDS, load_point, per_scheme_rules, point_key, results_csv, save_point
-from effcomm.envs.config import GuideScoutConfig
+from effcomm.envs.config import CHANNEL_FIELDS, GuideScoutConfig
 from effcomm.envs.game import EpisodeOutcomes
 from effcomm.evaluation import (
     DEFAULT_CHUNK,
@@ -547,11 +547,15 @@ def _state_file(folder: Path, key: dict[str, Any]) -> Path:
 
 
 def write_csv(path: str | os.PathLike[str], results: Sequence[EvalResult]) -> Path:
-    """Write the results, one row each, to ``path`` atomically (columns :data:`SWEEP_CSV_FIELDS`).
+    """Write the results, one row each, to ``path`` atomically (columns :data:`SWEEP_CSV_FIELDS`; the
+    channel's columns only when a row's channel is not AWGN, so AWGN sweeps keep their columns).
 
     :param path: the CSV file. :param results: the rows.
     """
-    return atomic_write_text(path, results_csv(results, SWEEP_CSV_FIELDS))
+    columns = SWEEP_CSV_FIELDS
+    if all("channel" not in r.config for r in results):  # AWGN configs name no channel (to_dict)
+        columns = tuple(f for f in columns if f not in CHANNEL_FIELDS)
+    return atomic_write_text(path, results_csv(results, columns))
 
 
 def _number(x: float) -> str:

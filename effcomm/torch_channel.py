@@ -5,15 +5,16 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from effcomm.channel import AWGNChannel
+from effcomm.channel import AWGNChannel, Channel, RayleighChannel, Realisation, project_unit_disk
 
 
 def project_disk(m: torch.Tensor) -> torch.Tensor:
-    """P: projection onto the unit disk (what the environment does to every message).
+    """P: projection onto the unit disk (what the environment does to every message;
+    :func:`effcomm.channel.project_unit_disk` with ``xp=torch``).
 
     :param m: ``(..., 2)`` symbols as (Re, Im).
     """
-    return m / torch.clamp(torch.linalg.vector_norm(m, dim=-1, keepdim=True), min=1.0)
+    return project_unit_disk(m, torch)
 
 
 class ChannelLayer(nn.Module):
@@ -24,18 +25,27 @@ class ChannelLayer(nn.Module):
     built on it is right at whatever SNR the environment runs. Complex symbols are real tensors whose
     last axis is (Re, Im); the gradient flows from m̂ back into the transmitter.
 
+    On a fading channel the environment also exposes the step's gain (``obs["h"]``); given ``h`` the
+    layer computes ``m̂ = h·P(m) + z``, the same :meth:`effcomm.channel.Channel.apply` the game applies.
+
     :param gradient: let the gradient through (Eq. 13). False stops it at the channel: m̂ is computed
         from a detached m, so nothing downstream of the channel (the scout, a loss on the scout's moves)
         trains the transmitter — the RIAL side of the DIAL-versus-RIAL question.
     """
 
+    _AWGN: Channel = AWGNChannel()
+    _FADING: Channel = RayleighChannel()
+
     def __init__(self, gradient: bool = True) -> None:
         super().__init__()
         self.gradient = bool(gradient)
 
-    def forward(self, m: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        """:param m: ``(..., 2)`` transmitted symbols. :param z: ``(..., 2)`` the environment's noise."""
-        return project_disk(m if self.gradient else m.detach()) + z
+    def forward(self, m: torch.Tensor, z: torch.Tensor, h: torch.Tensor | None = None) -> torch.Tensor:
+        """:param m: ``(..., 2)`` transmitted symbols. :param z: ``(..., 2)`` the environment's noise.
+        :param h: ``(..., 2)`` the environment's fading gain (None on AWGN)."""
+        x = m if self.gradient else m.detach()
+        channel = self._AWGN if h is None else self._FADING
+        return channel.apply(x, Realisation(z=z, h=h), xp=torch)
 
     def extra_repr(self) -> str:
         return "" if self.gradient else "gradient=False"

@@ -117,7 +117,9 @@ def test_scout_observation_has_no_treasure():
     game = _game([[1, 2]])
     game.transmit(np.array([0.5 + 0.5j]))
     obs = game.scout_observation()
-    assert set(vars(obs)) == {"mhat", "px", "py", "xi", "snr_db"}  # snr_db: None unless observe_snr + range
+    # snr_db: None unless observe_snr + range; h: None unless a fading channel tells the scout its gain
+    assert set(vars(obs)) == {"mhat", "px", "py", "xi", "snr_db", "h"}
+    assert obs.h is None
 
 
 def test_env_applies_its_own_noise_and_power_constraint():

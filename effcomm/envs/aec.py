@@ -9,6 +9,12 @@ Each step ``t`` of the MA-POMDP (paper Sec. III) is two turns, the guide's and t
   p⁽ᵗ⁻¹⁾ and the context bit ξ⁽ᵗ⁻¹⁾ (always 0 with ``context=False``). It never observes g. It acts with
   ``Box(-1, 1, (2,))`` in units of k: the move is ``k·a`` (like the Gymnasium face's ``a/k``), then the
   scout's position is clipped to the world.
+* On a Rayleigh channel with receiver CSI (``channel="rayleigh"``, ``csi=True``) the scout also observes
+  this step's gain: o₂ = ``(Re m̂, Im m̂, p_x, p_y, ξ, Re h, Im h)``; without CSI, and on AWGN, o₂ is
+  as above. The global state :meth:`raw_env.state` then ends with ``(Re h, Im h)`` on any fading channel.
+* On a binary channel (``channel="bsc"`` or ``"bec"``, ``bits`` uses a step) the guide acts with
+  ``Box(-1, 1, (bits,))`` (the signs are sent) and the scout observes its ``bits`` received values in
+  {−1, 0, +1} in place of (Re m̂, Im m̂); the state likewise.
 
 Out-of-box actions are clipped to the box; NaN is refused (``ValueError``). Both agents get the shared
 reward of Eqs. (9)–(11) (the game's :func:`~effcomm.envs.rules.shaping_reward`) at the scout's turn,
@@ -46,9 +52,10 @@ from gymnasium import spaces
 from pettingzoo import AECEnv
 from pettingzoo.utils import wrappers
 
+from effcomm.channel import make_channel
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideScoutGame
-from effcomm.envs.streams import ArrayNoise, episode_generator, episode_treasure
+from effcomm.envs.streams import ArrayNoise, episode_fading_normals, episode_generator, episode_treasure
 
 GUIDE = "guide"
 SCOUT = "scout"
@@ -95,20 +102,32 @@ class raw_env(AECEnv[str, np.ndarray, np.ndarray]):  # noqa: N801  (PettingZoo's
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         h, w = float(config.height), float(config.width)
         inf = np.inf
+        channel = make_channel(config)
+        self._fading_kind = channel.fading
+        #: The scout observes the fading gain (receiver CSI).
+        self.scout_csi = channel.csi and channel.fading is not None
+        self._bits = channel.bits
+        gain_lo, gain_hi = [-inf, -inf], [inf, inf]
+        # m̂: (Re, Im) of a complex channel, or a binary channel's bits values in {−1, 0, +1}.
+        mhat_lo, mhat_hi = (
+            ([-1.0] * self._bits, [1.0] * self._bits) if self._bits else ([-inf, -inf], [inf, inf])
+        )
+        scout_lo = [*mhat_lo, 0.0, 0.0, 0.0] + (gain_lo if self.scout_csi else [])
+        scout_hi = [*mhat_hi, h, w, 1.0] + (gain_hi if self.scout_csi else [])
         self.possible_agents = list(AGENTS)
         self.observation_spaces = {
             GUIDE: spaces.Box(low=np.zeros(4), high=np.array([h, w, h, w]), dtype=np.float64),
-            SCOUT: spaces.Box(
-                low=np.array([-inf, -inf, 0.0, 0.0, 0.0]),
-                high=np.array([inf, inf, h, w, 1.0]),
-                dtype=np.float64,
-            ),
+            SCOUT: spaces.Box(low=np.array(scout_lo), high=np.array(scout_hi), dtype=np.float64),
         }
-        self.action_spaces = {a: spaces.Box(low=-1.0, high=1.0, shape=(2,), dtype=np.float32) for a in AGENTS}
+        sizes = {GUIDE: self._bits or 2, SCOUT: 2}
+        self.action_spaces = {
+            a: spaces.Box(low=-1.0, high=1.0, shape=(sizes[a],), dtype=np.float32) for a in AGENTS
+        }
         #: The global state of :meth:`state`: ``(p_x, p_y, g_x, g_y, Re m̂, Im m̂, ξ)``.
+        fading = self._fading_kind is not None
         self.state_space = spaces.Box(
-            low=np.array([0.0, 0.0, 0.0, 0.0, -inf, -inf, 0.0]),
-            high=np.array([h, w, h, w, inf, inf, 1.0]),
+            low=np.array([0.0, 0.0, 0.0, 0.0, *mhat_lo, 0.0] + (gain_lo if fading else [])),
+            high=np.array([h, w, h, w, *mhat_hi, 1.0] + (gain_hi if fading else [])),
             dtype=np.float64,
         )
         self.agents: list[str] = []
@@ -153,8 +172,13 @@ class raw_env(AECEnv[str, np.ndarray, np.ndarray]):  # noqa: N801  (PettingZoo's
         self._next_episode += 1
         g = episode_treasure(self._stream_seed, self.episode, c.height, c.width)
         # The Gymnasium face's per-episode noise (effcomm.envs.streams): the same episodes as GuideScoutEnv.
-        eps = episode_generator(self._stream_seed, self.episode).standard_normal((c.steps_max, 1, 2))
-        self._game = GuideScoutGame(c, g[None, :], ArrayNoise(eps), compute_reward=True)
+        width = self._bits or 2
+        eps = episode_generator(self._stream_seed, self.episode).standard_normal((c.steps_max, 1, width))
+        fading = None
+        if self._fading_kind is not None:
+            normals = episode_fading_normals(self._stream_seed, self.episode, c.steps_max, self._fading_kind)
+            fading = ArrayNoise(normals[:, None, :])
+        self._game = GuideScoutGame(c, g[None, :], ArrayNoise(eps), compute_reward=True, fading=fading)
         self._t = 0
         self.outcome = None
         self.agents = list(AGENTS)
@@ -179,17 +203,35 @@ class raw_env(AECEnv[str, np.ndarray, np.ndarray]):  # noqa: N801  (PettingZoo's
         if agent == GUIDE:
             return np.array([o1.px[0], o1.py[0], o1.gx[0], o1.gy[0]], dtype=np.float64)
         if agent == SCOUT:
-            mhat = complex(game.mhat[0])
-            return np.array([mhat.real, mhat.imag, o1.px[0], o1.py[0], float(game.xi[0])], dtype=np.float64)
+            values = [*self._received(game), o1.px[0], o1.py[0], float(game.xi[0])]
+            if self.scout_csi:
+                gain = self._gain(game)
+                values += [gain.real, gain.imag]
+            return np.array(values, dtype=np.float64)
         raise ValueError(f"unknown agent {agent!r}; the agents are {', '.join(AGENTS)}")
 
     def state(self) -> np.ndarray:
         """The global state ``(p_x, p_y, g_x, g_y, Re m̂, Im m̂, ξ)`` (for centralized critics)."""
         game = self._require_game()
         o1 = game.guide_observation()
-        mhat = complex(game.mhat[0])
-        values = [o1.px[0], o1.py[0], o1.gx[0], o1.gy[0], mhat.real, mhat.imag, float(game.xi[0])]
+        values = [o1.px[0], o1.py[0], o1.gx[0], o1.gy[0], *self._received(game), float(game.xi[0])]
+        if self._fading_kind is not None:
+            gain = self._gain(game)
+            values += [gain.real, gain.imag]
         return np.array(values, dtype=np.float64)
+
+    def _received(self, game: GuideScoutGame) -> list[float]:
+        """m̂ of row 0 as observation entries: (Re, Im), or a binary channel's bits values."""
+        if self._bits:
+            return [float(v) for v in game.mhat[0]]
+        mhat = complex(game.mhat[0])
+        return [mhat.real, mhat.imag]
+
+    @staticmethod
+    def _gain(game: GuideScoutGame) -> complex:
+        """The last step's fading gain h (0 before the first message, like m̂)."""
+        r = game.last_realisation
+        return 0j if r is None or r.h is None else complex(r.h[0])
 
     def step(self, action: Any) -> None:
         """Apply the action of :attr:`agent_selection` (the guide's message or the scout's move) and hand
@@ -203,18 +245,19 @@ class raw_env(AECEnv[str, np.ndarray, np.ndarray]):  # noqa: N801  (PettingZoo's
         if self.terminations[agent] or self.truncations[agent]:
             self._was_dead_step(action)
             return
+        size = int(self.action_spaces[agent].shape[0])
         if action is None:
-            raise ValueError(f"{agent} is still playing: its action must be a (2,) array, got None")
+            raise ValueError(f"{agent} is still playing: its action must be a ({size},) array, got None")
         a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (2,):
-            raise ValueError(f"{agent}'s action must have 2 entries, got shape {np.shape(action)}")
+        if a.shape != (size,):
+            raise ValueError(f"{agent}'s action must have {size} entries, got shape {np.shape(action)}")
         if np.isnan(a).any():
             raise ValueError(f"{agent}'s action contains NaN")
         a = np.clip(a, -1.0, 1.0)
         game = self._require_game()
         self._cumulative_rewards[agent] = 0.0
         if agent == GUIDE:
-            game.transmit(np.array([a[0] + 1j * a[1]]))
+            game.transmit(a[None, :] if self._bits else np.array([a[0] + 1j * a[1]]))
             self._clear_rewards()
             self.agent_selection = SCOUT
         else:

@@ -3,12 +3,35 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Literal
 
-from effcomm.channel import noise_variance, validate_snr_db
+from effcomm.channel import (
+    BITS_MAX,
+    CHANNEL_NAMES,
+    FADING_KINDS,
+    ChannelName,
+    Fading,
+    noise_variance,
+    validate_probability,
+    validate_snr_db,
+)
 
 RewardDistance = Literal["after", "before"]
+
+#: Each channel's own parameters with their defaults (:mod:`effcomm.channel`): a config whose channel does
+#: not use a parameter keeps it at its default, and :meth:`GuideScoutConfig.to_dict` leaves out what the
+#: channel does not use (so an AWGN config's dictionary is what it always was).
+CHANNEL_PARAMETERS: dict[str, tuple[str, ...]] = {
+    "awgn": (),
+    "rayleigh": ("fading", "csi"),
+    "bsc": ("bits", "pb"),
+    "bec": ("bits", "pb"),
+}
+#: The config fields that name the channel and its parameters (left out of an AWGN config's dictionary).
+CHANNEL_FIELDS = ("channel", "fading", "csi", "bits", "pb")
+#: The channels without an SNR (they send bits): ``snr_db`` is not used, no range, no SNR observed.
+_BINARY = ("bsc", "bec")
 
 
 @dataclass(frozen=True)
@@ -36,6 +59,13 @@ class GuideScoutConfig:
     :param observe_snr: both agents observe the episode's SNR (a system parameter both ends may know; the
         scout still never sees g or z): the Gymnasium faces add ``obs["snr_db"]``, and with a range the
         batched game's observations carry each row's SNR (``GuideObservation.snr_db``).
+    :param channel: the channel (:mod:`effcomm.channel`, docs/channels.md): ``"awgn"`` (the paper's,
+        the default) or ``"rayleigh"`` (flat Rayleigh fading; ``snr_db`` is then the average SNR).
+    :param fading: Rayleigh only: ``"fast"`` (a new gain every step) or ``"block"`` (one per episode).
+    :param csi: Rayleigh only: the scout observes the gain h (receiver CSI); ``False``: it does not.
+    :param bits: ``"bsc"`` / ``"bec"`` only: binary channel uses a step (the guide sends the signs of
+        ``bits`` reals), 1 … 64.
+    :param pb: ``"bsc"`` / ``"bec"`` only: the crossover (BSC) or erasure (BEC) probability, within [0, 1].
     """
 
     height: int = field(default=512, metadata={"help": "world height H (grid 0..H)"})
@@ -59,6 +89,16 @@ class GuideScoutConfig:
     observe_snr: bool = field(
         default=False, metadata={"help": "both agents observe the episode's SNR (obs['snr_db'])"}
     )
+    channel: ChannelName = field(
+        default="awgn",
+        metadata={"help": "the channel: awgn (the paper's), rayleigh (flat fading), bsc or bec (bits)"},
+    )
+    fading: Fading = field(
+        default="fast", metadata={"help": "rayleigh: a new gain every step (fast) or one per episode (block)"}
+    )
+    csi: bool = field(default=True, metadata={"help": "rayleigh: the scout observes the fading gain h"})
+    bits: int = field(default=8, metadata={"help": "bsc/bec: binary channel uses (bits) a step"})
+    pb: float = field(default=0.1, metadata={"help": "bsc/bec: the crossover / erasure probability"})
 
     def __post_init__(self) -> None:
         for name in ("height", "width", "steps_max"):
@@ -76,6 +116,31 @@ class GuideScoutConfig:
         object.__setattr__(self, "snr_db_range", _validate_range(self.snr_db_range))
         if not isinstance(self.observe_snr, bool):
             raise ValueError(f"observe_snr must be a bool, got {self.observe_snr!r}")
+        self._check_channel()
+
+    def _check_channel(self) -> None:
+        """The channel's name and parameters, each validated (one-line ``ValueError``); a parameter the
+        channel does not use must stay at its default (so a flag given for another channel is refused)."""
+        if self.channel not in CHANNEL_NAMES:
+            raise ValueError(f"channel must be one of {', '.join(CHANNEL_NAMES)}, got {self.channel!r}")
+        if self.fading not in FADING_KINDS:
+            raise ValueError(f"fading must be one of {', '.join(FADING_KINDS)}, got {self.fading!r}")
+        if not isinstance(self.csi, bool):
+            raise ValueError(f"csi must be a bool, got {self.csi!r}")
+        if isinstance(self.bits, bool) or not isinstance(self.bits, int) or not 1 <= self.bits <= BITS_MAX:
+            raise ValueError(f"bits must be an integer within [1, {BITS_MAX}], got {self.bits!r}")
+        object.__setattr__(self, "pb", validate_probability(self.pb))
+        used = CHANNEL_PARAMETERS[self.channel]
+        defaults = {f.name: f.default for f in fields(self)}
+        for name in CHANNEL_FIELDS[1:]:
+            if name not in used and getattr(self, name) != defaults[name]:
+                raise ValueError(f"{name} is a parameter of another channel, not of channel={self.channel}")
+        if self.channel in _BINARY:
+            # snr_db is left as it is and not used (an env id's SNR does not stand in the way).
+            given = (("snr_db_range", self.snr_db_range is not None), ("observe_snr", self.observe_snr))
+            for name, set_ in given:
+                if set_:
+                    raise ValueError(f"channel={self.channel} sends bits: it has no SNR ({name} is not used)")
 
     @property
     def noise_var(self) -> float:
@@ -108,7 +173,24 @@ class GuideScoutConfig:
         return replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The fields as a dictionary; the channel's fields only where they matter: nothing for AWGN (the
+        dictionary of every config made before channels were named), the channel's name and its own
+        parameters otherwise. ``GuideScoutConfig(**config.to_dict()) == config`` always holds."""
+        d = asdict(self)
+        used = CHANNEL_PARAMETERS[self.channel]
+        for name in CHANNEL_FIELDS:
+            if self.channel == "awgn" or (name != "channel" and name not in used):
+                del d[name]
+        return d
+
+
+def config_columns(d: dict[str, Any]) -> dict[str, Any]:
+    """Every field of a config's dictionary (:meth:`GuideScoutConfig.to_dict`, which leaves out the channel's
+    unused fields), the missing ones at their defaults: the columns of a table of results.
+
+    :param d: a config's dictionary (or a subset of its fields).
+    """
+    return {**asdict(GuideScoutConfig()), **d}
 
 
 def _validate_range(value: Any) -> tuple[float, float] | None:

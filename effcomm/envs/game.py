@@ -18,11 +18,16 @@ draws the episodes' SNRs from their stream), which scales that row's noise; with
 both observations then carry the rows' SNRs (``snr_db``), a system parameter both agents may know. With a
 fixed SNR nothing changes: one scalar σ_z/√2 for every row, as before.
 
-The game owns the noise realisation (a :class:`~effcomm.envs.streams.NoiseSource`) and enforces the
-power constraint by projecting every message onto the unit disk. Termination is checked after each move
-(``‖g − p⁽ᵗ⁾‖∞ ≤ 0.5``; an episode whose treasure is the start cell still needs one step), truncation when
-a row has taken ``steps_max`` steps. Finished episodes are dropped, so they stop costing work; their
-outcomes stay in :attr:`GuideScoutGame.outcomes`. Arrays are stored per axis (x and y separately) for speed.
+The game owns the channel's realisation: it draws the standard normals from its streams (a
+:class:`~effcomm.envs.streams.NoiseSource` for the noise and, for a fading channel, one for the gain),
+the config's channel (:func:`effcomm.channel.make_channel`) turns them into the step's
+:class:`~effcomm.channel.Realisation` and applies it (:meth:`~effcomm.channel.Channel.apply`), after the
+game has enforced the power constraint by projecting every message onto the unit disk. The scout's
+observation carries what the channel tells the receiver (the gain ``h`` with CSI). Termination is checked
+after each move (``‖g − p⁽ᵗ⁾‖∞ ≤ 0.5``; an episode whose treasure is the start cell still needs one
+step), truncation when a row has taken ``steps_max`` steps. Finished episodes are dropped, so they stop
+costing work; their outcomes stay in :attr:`GuideScoutGame.outcomes`. Arrays are stored per axis (x and
+y separately) for speed.
 """
 
 from __future__ import annotations
@@ -31,11 +36,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from effcomm.channel import AWGNChannel, project_unit_disk
+from effcomm.channel import Channel, Realisation, make_channel, project_unit_disk
+from effcomm.channel import noise_std_per_axis as _noise_std_per_axis
 from effcomm.envs import rules
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.rules import linf
-from effcomm.envs.streams import NoiseSource, chunk_snr_db, chunk_streams
+from effcomm.envs.streams import NoiseSource, chunk_fading, chunk_snr_db, chunk_streams
 
 __all__ = [
     "EpisodeOutcomes",
@@ -49,11 +55,12 @@ __all__ = [
 
 
 def noise_std_per_axis(snr_db: np.ndarray) -> np.ndarray:
-    """σ_z/√2 = √(10^(−SNR/10)/2) per row, the standard deviation of Re z and Im z (:mod:`effcomm.channel`).
+    """σ_z/√2 = √(10^(−SNR/10)/2) per row, the standard deviation of Re z and Im z
+    (:func:`effcomm.channel.noise_std_per_axis`, the one formula).
 
     :param snr_db: SNRs in dB ``(n,)``.
     """
-    return np.sqrt(10.0 ** (-np.asarray(snr_db, dtype=np.float64) / 10.0) / 2.0)
+    return np.asarray(_noise_std_per_axis(np.asarray(snr_db, dtype=np.float64)))
 
 
 def _pairs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -87,14 +94,16 @@ class GuideObservation:
 @dataclass
 class ScoutObservation:
     """o₂ for the running episodes: received symbol ``mhat`` ``(n,)`` complex, own position (px, py),
-    and context bit ``xi`` ``(n,)`` bool; ``snr_db`` as in :class:`GuideObservation`. There is
-    deliberately no treasure (and no noise) field."""
+    and context bit ``xi`` ``(n,)`` bool; ``snr_db`` as in :class:`GuideObservation`; ``h`` ``(n,)``
+    complex, this step's fading gain, only where the channel tells the receiver (Rayleigh with CSI;
+    otherwise None). There is deliberately no treasure (and no noise) field."""
 
     mhat: np.ndarray
     px: np.ndarray
     py: np.ndarray
     xi: np.ndarray
     snr_db: np.ndarray | None = None
+    h: np.ndarray | None = None
 
     @property
     def p(self) -> np.ndarray:
@@ -144,6 +153,8 @@ class GuideScoutGame:
     :param compute_reward: compute Eqs. (9)–(11) in :meth:`move` (evaluations switch it off).
     :param snr_db: each row's SNR in dB ``(n,)``; required when ``config.snr_db_range`` is set, refused
         otherwise (the config's ``snr_db`` is every row's).
+    :param fading: the source of the fading gain's standard normals (drawn like the noise, for the same
+        rows); required by a fading channel, refused otherwise.
     """
 
     def __init__(
@@ -153,13 +164,18 @@ class GuideScoutGame:
         noise: NoiseSource,
         compute_reward: bool = True,
         snr_db: np.ndarray | None = None,
+        fading: NoiseSource | None = None,
     ) -> None:
         g = np.asarray(g)
         if g.ndim != 2 or g.shape[1] != 2:
             raise ValueError(f"g must have shape (n, 2), got {g.shape}")
         n = g.shape[0]
         self.config = config
-        self._channel = AWGNChannel(config.snr_db)
+        self._channel = make_channel(config)
+        if (fading is None) != (self._channel.fading is None):
+            need = "needs" if fading is None else "has no use for"
+            raise ValueError(f"the {self._channel.describe()} channel {need} a source of fading normals")
+        self.fading = fading
         #: Each row's SNR (dB) when the config draws it per episode, else None.
         self.snr_db: np.ndarray | None = self._check_snr(snr_db, n)
         #: σ_z/√2: one float (fixed SNR) or one per row (``snr_db_range``).
@@ -179,8 +195,14 @@ class GuideScoutGame:
         self.steps = np.zeros(n, dtype=np.int64)  # steps taken in each row's current episode
         self._oldest = 0  # an upper bound of self.steps (no row can time out before it reaches steps_max)
         self.xi = self._context(linf(self.gx - self.px, self.gy - self.py))
-        self.mhat = np.zeros(n, dtype=np.complex128)
-        self.last_eps = np.zeros((n, 2))
+        bits = self._channel.bits
+        self.mhat = np.zeros((n, bits)) if bits else np.zeros(n, dtype=np.complex128)
+        self.last_eps = np.zeros((n, self._channel.normals_per_step))
+        #: The last step's sent symbols P(m) (a binary channel's signs) and realisation (rendering, tests).
+        self.last_sent = np.zeros_like(self.mhat)
+        self.last_realisation: Realisation | None = None
+        #: The last step's gains the scout was told (CSI), else None.
+        self.h: np.ndarray | None = None
         self._power_sum = np.zeros(n)
         self._power_max = np.zeros(n)
         self._done = np.zeros(n, dtype=bool)
@@ -203,7 +225,7 @@ class GuideScoutGame:
         return out
 
     @property
-    def channel(self) -> AWGNChannel:
+    def channel(self) -> Channel:
         """The channel every row shares: the config's, or with ``snr_db_range`` the rows' common SNR (a
         one-episode game, e.g. the Gymnasium face).
 
@@ -212,7 +234,7 @@ class GuideScoutGame:
         if self.snr_db is None:
             return self._channel
         if self.snr_db.size and np.all(self.snr_db == self.snr_db[0]):
-            return AWGNChannel(float(self.snr_db[0]))
+            return make_channel(self.config, float(self.snr_db[0]))
         raise ValueError("the rows have their own SNRs (snr_db_range): use game.snr_db / game.noise_std")
 
     def _observed_snr(self) -> np.ndarray | None:
@@ -232,10 +254,13 @@ class GuideScoutGame:
         :param stop: one past the last episode index.
         :param compute_reward: see the class docstring.
         """
-        g, noise = chunk_streams(seed, start, stop, config.height, config.width)
+        width = make_channel(config).normals_per_step
+        g, noise = chunk_streams(seed, start, stop, config.height, config.width, width)
         rng = config.snr_db_range
         snr = None if rng is None else chunk_snr_db(seed, start, stop, rng)
-        return cls(config, g, noise, compute_reward=compute_reward, snr_db=snr)
+        kind = make_channel(config).fading
+        fading = None if kind is None else chunk_fading(seed, start, stop, kind)
+        return cls(config, g, noise, compute_reward=compute_reward, snr_db=snr, fading=fading)
 
     @property
     def n_running(self) -> int:
@@ -275,48 +300,64 @@ class GuideScoutGame:
         return GuideObservation(self.px, self.py, self.gx, self.gy, self._observed_snr())
 
     def transmit(self, m: np.ndarray) -> np.ndarray:
-        """Apply the channel to the guide's messages and return m̂ (complex, one per running episode).
+        """Apply the channel to the guide's messages and return m̂ (complex, one per running episode; a
+        binary channel's ``(n_running, bits)`` reals in {−1, 0, +1}).
 
-        Messages outside the unit disk are projected onto it (|m|² ≤ 1 always holds).
+        Messages outside the unit disk are projected onto it (|m|² ≤ 1 always holds). A binary channel
+        sends the signs of its ``(n_running, bits)`` reals; the power a step is then 1 (each use one
+        unit-energy bit).
 
-        :param m: complex messages ``(n_running,)``.
+        :param m: complex messages ``(n_running,)``, or ``(n_running, bits)`` reals for a binary channel.
         """
         if self._turn != 0:
             raise RuntimeError("transmit() called twice without move()")
         m = np.asarray(m)
-        if m.shape != (self.n_running,):
-            raise ValueError(f"message must have shape ({self.n_running},), got {m.shape}")
-        m = np.asarray(m, dtype=np.complex128)
-        power = m.real * m.real + m.imag * m.imag
-        if not power.max(initial=0.0) <= 1.0:  # also catches NaN
-            if np.isnan(power).any():
+        bits = self._channel.bits
+        shape = (self.n_running, bits) if bits else (self.n_running,)
+        if m.shape != shape:
+            raise ValueError(f"message must have shape {shape}, got {m.shape}")
+        if bits:
+            if np.isnan(m).any():
                 raise ValueError("message contains NaN")
-            m = project_unit_disk(m)
+            power = np.ones(self.n_running)
+        else:
+            m = np.asarray(m, dtype=np.complex128)
             power = m.real * m.real + m.imag * m.imag
+            if not power.max(initial=0.0) <= 1.0:  # also catches NaN
+                if np.isnan(power).any():
+                    raise ValueError("message contains NaN")
+                m = project_unit_disk(m)
+                power = m.real * m.real + m.imag * m.imag
         self._power_sum += power
         np.maximum(self._power_max, power, out=self._power_max)
-        if self._n_finished:
-            # Finished rows awaiting a drop get zero noise; the stream is drawn for live episodes only,
-            # so it does not depend on when rows are dropped.
-            live = np.flatnonzero(~self._finished)
-            eps = np.zeros((self.n_running, 2))
-            eps[live] = self.noise.draw(self.ids[live])
-        else:
-            eps = self.noise.draw(self.ids)
+        eps = self._draw(self.noise, self._channel.normals_per_step)
+        eps_h = None if self.fading is None else self._draw(self.fading, 2)
         self.last_eps = eps
-        sd = self.noise_std  # z = (σ_z/√2)·ε per axis (effcomm.channel); per row with snr_db_range
-        mhat = np.empty_like(m)
-        mhat.real = m.real + sd * eps[:, 0]
-        mhat.imag = m.imag + sd * eps[:, 1]
-        self.mhat = mhat
+        # z = (σ_z/√2)·ε per axis (effcomm.channel); σ_z per row with snr_db_range.
+        realisation = self._channel.realisation(eps, eps_h, self.noise_std)
+        self.last_sent = self._channel.signs(m) if bits else m  # type: ignore[attr-defined]
+        self.last_realisation = realisation
+        self.mhat = self._channel.apply(m, realisation)
+        self.h = self._channel.receiver_info(realisation).get("h")
         self._turn = 1
-        return mhat
+        return self.mhat
+
+    def _draw(self, source: NoiseSource, width: int) -> np.ndarray:
+        """This step's ``(n_running, width)`` standard normals from ``source``: finished rows awaiting a
+        drop get zeros; the stream is drawn for live episodes only, so it does not depend on when rows are
+        dropped."""
+        if self._n_finished:
+            live = np.flatnonzero(~self._finished)
+            eps = np.zeros((self.n_running, width))
+            eps[live] = source.draw(self.ids[live])
+            return eps
+        return source.draw(self.ids)
 
     def scout_observation(self) -> ScoutObservation:
         """o₂⁽ᵗ⁾ = (m̂⁽ᵗ⁾, p⁽ᵗ⁻¹⁾, ξ⁽ᵗ⁻¹⁾) for the running episodes; call after :meth:`transmit`."""
         if self._turn != 1:
             raise RuntimeError("scout_observation() needs transmit() first")
-        return ScoutObservation(self.mhat, self.px, self.py, self.xi, self._observed_snr())
+        return ScoutObservation(self.mhat, self.px, self.py, self.xi, self._observed_snr(), self.h)
 
     def move(self, a: np.ndarray | tuple[np.ndarray, np.ndarray]) -> StepResult:
         """Apply the scout's actions, clipped to ``[-k, k]²``; the position is clipped to the world.
@@ -426,7 +467,9 @@ class GuideScoutGame:
         keep = ~self._finished
         idx = np.flatnonzero(keep)
         for name in ("ids", "gx", "gy", "px", "py", "steps", "xi", "mhat", "_power_sum", "_power_max"):
-            setattr(self, name, getattr(self, name).take(idx))
+            setattr(self, name, getattr(self, name).take(idx, axis=0))
+        if self.h is not None:
+            self.h = self.h.take(idx)
         if self.snr_db is not None:
             assert isinstance(self.noise_std, np.ndarray)
             self.snr_db = self.snr_db.take(idx)

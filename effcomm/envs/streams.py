@@ -7,7 +7,8 @@ number of episodes, the chunk size, the number of workers, the scheme or the SNR
 
 Channel noise is then drawn *lazily*, one step at a time and only for the episodes of the block that
 are still running (so finished episodes cost nothing): at each step the block's generator draws a
-``(running, 2)`` array of standard normals, in episode order. The noise an episode sees therefore
+``(running, 2)`` array of standard normals, in episode order (a binary channel draws ``(running, bits)``
+normals instead, one per bit, :mod:`effcomm.channel`). The noise an episode sees therefore
 depends on its block (which episodes of the block are still running), never on how blocks are grouped
 into chunks or workers, so results are bit-identical for the same seed and episode count. Chunks are
 made of whole blocks for that reason.
@@ -19,6 +20,13 @@ With a per-episode SNR (``GuideScoutConfig.snr_db_range``), block ``b`` has a th
 (``spawn_key=(b, 0)``, :func:`snr_generator`) that draws the SNRs of all ``BLOCK`` episodes at once, so
 episode ``i``'s SNR is the same in every face, scheme and chunking, and the treasure and noise streams
 above are not touched (a fixed-SNR run draws exactly what it drew before).
+
+A fading channel (:class:`~effcomm.channel.RayleighChannel`) draws its gains' standard normals from
+streams of their own, so the treasures and the noise z are exactly those of the AWGN channel at the same
+seed (paired comparisons across channels): block fading draws one gain per episode for the whole block
+at once (``spawn_key=(b, 0, 1)``, :func:`chunk_fading_normals`; the same gain in every face), fast
+fading draws ``(running, 2)`` normals a step, lazily like the noise, from the block's fading generator
+in the batched faces and from ``spawn_key=(b, 1 + j, 1)`` for an episode played on its own.
 """
 
 from __future__ import annotations
@@ -55,6 +63,67 @@ def snr_generator(seed: int, block: int) -> np.random.Generator:
     :param block: block index.
     """
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(int(block), 0))))
+
+
+def fading_generator(seed: int, block: int) -> np.random.Generator:
+    """The generator of the fading gains of episode block ``block`` (``spawn_key=(b, 0, 1)``).
+
+    :param seed: run seed. :param block: block index.
+    """
+    key = (int(block), 0, 1)
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=key)))
+
+
+def episode_fading_generator(seed: int, episode: int) -> np.random.Generator:
+    """The generator of the fast-fading gains of one episode played on its own (``spawn_key=(b, 1 + j, 1)``).
+
+    :param seed: run seed. :param episode: episode index.
+    """
+    block, j = divmod(int(episode), BLOCK)
+    key = (block, 1 + j, 1)
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=key)))
+
+
+def chunk_fading_normals(seed: int, start: int, stop: int) -> np.ndarray:
+    """The ``(stop - start, 2)`` block-fading normals of episodes ``start … stop-1`` (one gain an episode,
+    ``h = (ε_re + j ε_im)/√2``); blocks are drawn whole, so an episode's gain never depends on the chunking.
+
+    :param seed: run seed. :param start: first episode index. :param stop: one past the last.
+    """
+    if not 0 <= start <= stop:
+        raise ValueError(f"episode range [{start}, {stop}) must be non-negative and ordered")
+    first, last = start // BLOCK, max(stop - 1, start) // BLOCK
+    blocks = [fading_generator(seed, b).standard_normal((BLOCK, 2)) for b in range(first, last + 1)]
+    return np.concatenate(blocks)[start - first * BLOCK : stop - first * BLOCK]
+
+
+def episode_fading_normals(seed: int, episode: int, steps_max: int, fading: str) -> np.ndarray:
+    """The ``(steps_max, 2)`` gain normals of episode ``episode`` played on its own: block fading repeats
+    the episode's one draw (the evaluator's, :func:`chunk_fading_normals`), fast fading draws one a step.
+
+    :param seed: stream seed. :param episode: episode index. :param steps_max: steps per episode.
+    :param fading: ``"fast"`` or ``"block"``.
+    """
+    if fading == "block":
+        one = chunk_fading_normals(seed, int(episode), int(episode) + 1)
+        return np.repeat(one, steps_max, axis=0)
+    return episode_fading_generator(seed, episode).standard_normal((steps_max, 2))
+
+
+def chunk_fading(seed: int, start: int, stop: int, fading: str) -> NoiseSource:
+    """The gain normals of the batched game's episodes ``start … stop-1`` (``start`` on a block boundary):
+    block fading gives each episode its own one draw every step, fast fading draws lazily like the noise.
+
+    :param seed: run seed. :param start: first episode. :param stop: one past the last.
+    :param fading: ``"fast"`` or ``"block"``.
+    """
+    if fading == "block":
+        return RowNoise(chunk_fading_normals(seed, start, stop))
+    if start % BLOCK or not 0 <= start < stop:
+        raise ValueError(f"chunk [{start}, {stop}) must start on a block boundary and be non-empty")
+    blocks = range(start // BLOCK, (stop - 1) // BLOCK + 1)
+    offsets = [b * BLOCK - start for b in blocks] + [stop - start]
+    return BlockNoise([fading_generator(seed, b) for b in blocks], np.asarray(offsets))
 
 
 def draw_snr_db(rng: np.random.Generator, snr_db_range: tuple[float, float]) -> np.ndarray:
@@ -114,23 +183,26 @@ class BlockNoise(NoiseSource):
 
     :param generators: the blocks' generators (treasures already drawn), in order.
     :param offsets: chunk-local index of each block's first episode, plus the chunk size at the end.
+    :param width: normals a running episode draws a step (2: Re z and Im z; a binary channel's bits).
     """
 
-    def __init__(self, generators: list[np.random.Generator], offsets: np.ndarray) -> None:
+    def __init__(self, generators: list[np.random.Generator], offsets: np.ndarray, width: int = 2) -> None:
         self.generators = generators
         self.offsets = offsets
+        self.width = int(width)
 
     def draw(self, ids: np.ndarray) -> np.ndarray:
         """:param ids: sorted chunk-local indices of the running episodes."""
+        w = self.width
         if len(self.generators) == 1:
-            return self.generators[0].standard_normal((ids.shape[0], 2))
+            return self.generators[0].standard_normal((ids.shape[0], w))
         cuts = np.searchsorted(ids, self.offsets)
         parts = [
-            rng.standard_normal((int(cuts[b + 1] - cuts[b]), 2))
+            rng.standard_normal((int(cuts[b + 1] - cuts[b]), w))
             for b, rng in enumerate(self.generators)
             if cuts[b + 1] > cuts[b]
         ]
-        return np.concatenate(parts) if parts else np.empty((0, 2))
+        return np.concatenate(parts) if parts else np.empty((0, w))
 
 
 class ArrayNoise(NoiseSource):
@@ -149,23 +221,37 @@ class ArrayNoise(NoiseSource):
         return out
 
 
+class RowNoise(NoiseSource):
+    """The same normals for a row at every step (block fading's one gain an episode).
+
+    :param eps: ``(n, 2)`` standard normals, one pair per episode.
+    """
+
+    def __init__(self, eps: np.ndarray) -> None:
+        self.eps = np.asarray(eps, dtype=np.float64)
+
+    def draw(self, ids: np.ndarray) -> np.ndarray:
+        return self.eps[ids]
+
+
 class EpisodeNoise(NoiseSource):
     """Per-row noise of whole episodes drawn in advance, each row with its own step counter (the
     Gymnasium env with one row, the SB3 vector env with one row per sub-env; rows restart independently).
 
     :param n: number of rows.
     :param steps_max: steps per episode.
+    :param width: normals a row draws a step (2; a binary channel's bits).
     """
 
-    def __init__(self, n: int, steps_max: int) -> None:
-        self.eps = np.zeros((n, steps_max, 2))
+    def __init__(self, n: int, steps_max: int, width: int = 2) -> None:
+        self.eps = np.zeros((n, steps_max, int(width)))
         self.t = np.zeros(n, dtype=np.int64)
         self._rows = np.arange(n)
 
     def load(self, rows: np.ndarray, eps: np.ndarray) -> None:
         """Give ``rows`` new episodes' normals and rewind them.
 
-        :param rows: row indices. :param eps: ``(len(rows), steps_max, 2)`` standard normals.
+        :param rows: row indices. :param eps: ``(len(rows), steps_max, width)`` standard normals.
         """
         self.eps[rows] = eps
         self.t[rows] = 0
@@ -181,15 +267,18 @@ class EpisodeNoise(NoiseSource):
         return out
 
 
-def episode_normals(seed: int, episode: int, steps_max: int) -> np.ndarray:
-    """The ``(steps_max, 2)`` channel normals of episode ``episode`` played on its own (Gymnasium faces).
+def episode_normals(seed: int, episode: int, steps_max: int, width: int = 2) -> np.ndarray:
+    """The ``(steps_max, width)`` channel normals of episode ``episode`` played on its own (Gymnasium faces).
 
     :param seed: stream seed. :param episode: episode index. :param steps_max: steps per episode.
+    :param width: normals a step (2: Re z and Im z; a binary channel's bits).
     """
-    return episode_generator(seed, episode).standard_normal((steps_max, 1, 2))[:, 0]
+    return episode_generator(seed, episode).standard_normal((steps_max, 1, int(width)))[:, 0]
 
 
-def chunk_streams(seed: int, start: int, stop: int, height: int, width: int) -> tuple[np.ndarray, BlockNoise]:
+def chunk_streams(
+    seed: int, start: int, stop: int, height: int, width: int, normals: int = 2
+) -> tuple[np.ndarray, BlockNoise]:
     """Treasures ``(n, 2)`` and the lazy noise source of episodes ``start … stop-1``.
 
     ``start`` must be a multiple of :data:`BLOCK` (chunks are whole blocks); ``stop`` may end a block
@@ -200,6 +289,7 @@ def chunk_streams(seed: int, start: int, stop: int, height: int, width: int) -> 
     :param stop: one past the last episode index.
     :param height: H.
     :param width: W.
+    :param normals: normals a running episode draws a step (2; a binary channel's bits).
     """
     if start % BLOCK or not 0 <= start < stop:
         raise ValueError(f"chunk [{start}, {stop}) must start on a block boundary and be non-empty")
@@ -211,7 +301,7 @@ def chunk_streams(seed: int, start: int, stop: int, height: int, width: int) -> 
         gs.append(g[: min(stop - b * BLOCK, BLOCK)])
         gens.append(rng)
     offsets.append(stop - start)
-    return np.concatenate(gs), BlockNoise(gens, np.asarray(offsets))
+    return np.concatenate(gs), BlockNoise(gens, np.asarray(offsets), normals)
 
 
 def episode_treasure(seed: int, episode: int, height: int, width: int) -> np.ndarray:

@@ -19,7 +19,11 @@ order), so a run is reproducible from its seed; :meth:`GuideScoutVecEnv.start_at
 (a resumed training run). With ``n_envs=1`` and ``stream_offset=0`` it plays the same episodes, step for
 step, as ``GuideScoutEnv`` after ``reset(seed=seed)``. With ``snr_db_range`` each episode's SNR is that
 episode's (:func:`~effcomm.envs.streams.draw_snr_db`, per block like the treasures), the same as in
-``GuideScoutEnv`` and the evaluator; ``observe_snr`` adds ``obs["snr_db"]``.
+``GuideScoutEnv`` and the evaluator; ``observe_snr`` adds ``obs["snr_db"]``. On a fading channel
+``obs["h"]`` is this step's gain (GuideScoutEnv's), from the episode's own fading stream (block fading:
+the evaluator's gain of that episode). On a binary channel the action has ``bits + 2`` entries and the
+observation carries the step's mask (``"flips"`` / ``"erasures"``) in place of ``"noise"``, as in
+``GuideScoutEnv``.
 """
 
 from __future__ import annotations
@@ -32,16 +36,19 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
+from effcomm.channel import FADING_STD, make_channel
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideScoutGame
-from effcomm.envs.guide_scout import GuideScoutEnv, row_snr_db
+from effcomm.envs.guide_scout import GuideScoutEnv, observed_realisation, row_snr_db
 from effcomm.envs.streams import (
     BLOCK,
     EpisodeNoise,
     block_generator,
     draw_snr_db,
     draw_treasures,
+    episode_fading_normals,
     episode_normals,
+    fading_generator,
     snr_generator,
 )
 
@@ -85,10 +92,19 @@ class GuideScoutVecEnv(VecEnv):
         n = self.num_envs
         self.stream_offset = int(stream_offset)
         self._stream_seed = int(seed) + self.stream_offset
-        self.noise = EpisodeNoise(n, c.steps_max)
+        self._channel = make_channel(c)
+        self.noise = EpisodeNoise(n, c.steps_max, self._channel.normals_per_step)
         snr = None if c.snr_db_range is None else np.full(n, c.snr_db_range[0])  # replaced at reset
+        self._fading_kind = make_channel(c).fading
+        self.fading = None if self._fading_kind is None else EpisodeNoise(n, c.steps_max)
+        self._fading_block: tuple[int, np.ndarray] | None = None
         self.game = GuideScoutGame(
-            c, np.zeros((n, 2), dtype=np.int64), self.noise, compute_reward=True, snr_db=snr
+            c,
+            np.zeros((n, 2), dtype=np.int64),
+            self.noise,
+            compute_reward=True,
+            snr_db=snr,
+            fading=self.fading,
         )
         self.episode_index = np.zeros(n, dtype=np.int64)
         self.ep_return = np.zeros(n)
@@ -120,6 +136,20 @@ class GuideScoutVecEnv(VecEnv):
             self._snr_block = (block, draw_snr_db(snr_generator(self._stream_seed, block), rng))
         return float(self._snr_block[1][j])
 
+    def _fading_normals(self, index: int) -> np.ndarray:
+        """Episode ``index``'s ``(steps_max, 2)`` gain normals (GuideScoutEnv's; with block fading the
+        evaluator's)."""
+        steps = self.config.steps_max
+        if self._fading_kind != "block":
+            return episode_fading_normals(self._stream_seed, index, steps, "fast")
+        block, j = divmod(index, BLOCK)
+        if self._fading_block is None or self._fading_block[0] != block:
+            self._fading_block = (
+                block,
+                fading_generator(self._stream_seed, block).standard_normal((BLOCK, 2)),
+            )
+        return np.repeat(self._fading_block[1][j : j + 1], steps, axis=0)
+
     def _reset_envs(self, idx: np.ndarray) -> None:
         c = self.config
         first = self.next_episode
@@ -127,9 +157,12 @@ class GuideScoutVecEnv(VecEnv):
         self.next_episode += idx.shape[0]
         self.episode_index[idx] = episodes
         g = np.stack([self._treasure(int(e)) for e in episodes])
+        width = self._channel.normals_per_step
         self.noise.load(
-            idx, np.stack([episode_normals(self._stream_seed, int(e), c.steps_max) for e in episodes])
+            idx, np.stack([episode_normals(self._stream_seed, int(e), c.steps_max, width) for e in episodes])
         )
+        if self.fading is not None:
+            self.fading.load(idx, np.stack([self._fading_normals(int(e)) for e in episodes]))
         snr = None
         if c.snr_db_range is not None:
             snr = np.array([self._snr_db(int(e)) for e in episodes])
@@ -149,8 +182,10 @@ class GuideScoutVecEnv(VecEnv):
         guide = np.stack([game.px, game.py, game.gx, game.gy], axis=1).astype(np.float32)
         scout = np.stack([game.px, game.py, game.xi.astype(np.float64)], axis=1).astype(np.float32)
         sd = game.noise_std if game.snr_db is None else game.noise_std[:, None]  # type: ignore[index]
-        noise = (sd * self.noise.peek()).astype(np.float32)
-        obs = {"guide": guide, "scout": scout, "noise": noise}
+        obs = {"guide": guide, "scout": scout}
+        obs[self._channel.realisation_key] = observed_realisation(self._channel, self.noise.peek(), sd)
+        if self.fading is not None:
+            obs["h"] = (FADING_STD * self.fading.peek()).astype(np.float32)
         if self.config.observe_snr:
             obs["snr_db"] = row_snr_db(game).astype(np.float32)[:, None]
         return obs
@@ -164,6 +199,7 @@ class GuideScoutVecEnv(VecEnv):
             self.next_episode = 0
             self._block = None
             self._snr_block = None
+            self._fading_block = None
         if self._resume_at is not None:
             self.next_episode = self._resume_at
             self._resume_at = None
@@ -186,20 +222,28 @@ class GuideScoutVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         assert self._actions is not None, "step_async() first"
         n, k = self.num_envs, self.config.k
-        action = np.asarray(self._actions, dtype=np.float64).reshape(n, 4)
+        size = int(np.prod(self.action_space.shape or (4,)))
+        action = np.asarray(self._actions, dtype=np.float64).reshape(n, size)
         self._actions = None
         if np.isnan(action).any():
             raise ValueError("action contains NaN")
         action = np.clip(action, -1.0, 1.0)
         game = self.game
-        mhat = game.transmit(action[:, 0] + 1j * action[:, 1])
-        result = game.move((k * action[:, 2], k * action[:, 3]))
+        if self._channel.bits:
+            mhat = game.transmit(action[:, : size - 2])
+        else:
+            mhat = game.transmit(action[:, 0] + 1j * action[:, 1])
+        result = game.move((k * action[:, size - 2], k * action[:, size - 1]))
         assert result.reward is not None
         reward = result.reward
         self.ep_return += reward
         done = result.done
         infos: list[dict[str, Any]] = [
-            {"mhat": complex(mhat[i]), "xi": bool(game.xi[i]), "is_success": bool(result.terminated[i])}
+            {
+                "mhat": mhat[i].copy() if self._channel.bits else complex(mhat[i]),
+                "xi": bool(game.xi[i]),
+                "is_success": bool(result.terminated[i]),
+            }
             for i in range(n)
         ]
         if done.any():

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from effcomm.channel import project_unit_disk
+from effcomm.channel import equalise, make_channel, project_unit_disk
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideObservation, ScoutObservation, linf
 from effcomm.heuristics.hc import move_targets, uniform_prior, update_grid_belief
@@ -292,6 +292,8 @@ class ScoutHalf:
     def reset(self, n: int, config: GuideScoutConfig) -> None:
         self.config = config
         self.noise_var = config.noise_var
+        self.channel = make_channel(config)
+        self.channel.require_coherent("hc (decentralized)")
         self.record = PublicRecord(config, n, self.two_phase, self.rules)
         self.b2x, self.b2y, self.b1x, self.b1y = uniform_prior(n, config)
         self.lam = np.zeros(n)
@@ -318,14 +320,19 @@ class ScoutHalf:
             self.wx[rows] *= scale
             self.wy[rows] *= scale
         precision = (2.0 / self.noise_var) * (d * d)
+        mhat = obs.mhat
+        h = self.channel.coherent_gain(obs.h, "hc (decentralized)")
+        if h is not None:  # fading with CSI: equalise, weigh the use by |h|² (the public record does not)
+            mhat, gain2 = equalise(mhat, h)
+            precision = precision * gain2
         rules = self.rules
         inv_d = 1.0 / d
         if rules.censor_boost != 1.0:
             # A received symbol this large may be a projected one, whose m̂/d understates |g − p|.
-            inv_d = np.where(np.abs(obs.mhat) >= rules.censor_at, rules.censor_boost * inv_d, inv_d)
+            inv_d = np.where(np.abs(mhat) >= rules.censor_at, rules.censor_boost * inv_d, inv_d)
         self.lam = self.lam + precision
-        self.wx = self.wx + precision * (px + obs.mhat.real * inv_d)
-        self.wy = self.wy + precision * (py + obs.mhat.imag * inv_d)
+        self.wx = self.wx + precision * (px + mhat.real * inv_d)
+        self.wy = self.wy + precision * (py + mhat.imag * inv_d)
         inv_lam = 1.0 / self.lam
         mux, muy = self.wx * inv_lam, self.wy * inv_lam
 

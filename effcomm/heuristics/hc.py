@@ -73,7 +73,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 
-from effcomm.channel import project_unit_disk
+from effcomm.channel import equalise, make_channel, project_unit_disk
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideObservation, ScoutObservation, linf
 from effcomm.posterior import grid_gaussian_moments
@@ -258,6 +258,8 @@ class HeuristicTwoPhase:
         """Start ``n`` episodes: uniform prior on the grid, ``b₂ = (H/2, W/2)``, ``b₁ = ((G+1)²−1)/12``."""
         self.config = config
         self.noise_var = config.noise_var
+        self.channel = make_channel(config)
+        self.channel.require_coherent(self.name)
         self.t = 0
         self.b2x, self.b2y, self.b1x, self.b1y = uniform_prior(n, config)
         self.lam = np.zeros(n)
@@ -311,13 +313,19 @@ class HeuristicTwoPhase:
             phase2 |= obs.xi
         d = self.d_used
         inv_d = 1.0 / d
-        # MVU estimate ĝ = p + m̂/d from this message; its precision per axis is 2d²/σ_z².
+        # MVU estimate ĝ = p + m̂/d from this message; its precision per axis is 2d²/σ_z² (on a fading
+        # channel with CSI: ĝ = p + (m̂/h)/d with precision 2d²|h|²/σ_z², effcomm.channel.equalise).
         precision = (2.0 / self.noise_var) * (d * d)
+        mhat = obs.mhat
+        h = self.channel.coherent_gain(obs.h, self.name)
+        if h is not None:
+            mhat, gain2 = equalise(mhat, h)
+            precision = precision * gain2
         if self.frozen is not None:
             precision[self.frozen] = 0.0  # rows whose statistics a subclass keeps as they are
         self.lam += precision
-        self.wx += precision * (px + obs.mhat.real * inv_d)
-        self.wy += precision * (py + obs.mhat.imag * inv_d)
+        self.wx += precision * (px + mhat.real * inv_d)
+        self.wy += precision * (py + mhat.imag * inv_d)
         inv_lam = 1.0 / self.lam
         mux = self.wx * inv_lam
         muy = self.wy * inv_lam

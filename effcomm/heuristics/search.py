@@ -80,6 +80,7 @@ from typing import Literal
 
 import numpy as np
 
+from effcomm.channel import make_channel
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideObservation, ScoutObservation
 from effcomm.heuristics.hc import _UNIT, HCOptions, HeuristicTwoPhase, InfoRule
@@ -98,6 +99,9 @@ from effcomm.heuristics.search_store import (
     StepOut,
     search_params,
 )
+
+#: Why the shared-knowledge HC (Search) refuses other channels.
+_AWGN_ONLY = "its residual symbols and estimate-referenced phase 1 are decoded for m̂ = m + z"
 
 Backend = Literal["numba", "numpy"]
 
@@ -248,6 +252,7 @@ class HeuristicSearch(HeuristicTwoPhase):
 
     # -- BatchedPolicy ----------------------------------------------------------------------------
     def reset(self, n: int, config: GuideScoutConfig) -> None:
+        make_channel(config).require_awgn("hc-search:info=shared", _AWGN_ONLY)
         super().reset(n, config)
         opts = self.options
         self.params = search_params(config, opts.search, opts.residual, opts.split_below)

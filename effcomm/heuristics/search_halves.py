@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from effcomm.channel import equalise, make_channel
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideObservation, ScoutObservation
 from effcomm.heuristics.halves import GuideHalf, Halves, PublicRules, ScoutHalf
@@ -117,6 +118,8 @@ class SearchScoutHalf:
         self.backend = make_backend(backend)
 
     def reset(self, n: int, config: GuideScoutConfig) -> None:
+        self.channel = make_channel(config)
+        self.channel.require_coherent("hc-search")
         self.config = config
         self.hc.reset(n, config)
         r = self.rules
@@ -147,12 +150,18 @@ class SearchScoutHalf:
         n = obs.px.shape[0]
         skip = self._finished if self._finished is not None else np.zeros(n, dtype=bool)
         gain = np.full(n, self.rules.phase2_gain)
-        step_obs = StepObs(obs.px, obs.py, obs.xi, obs.mhat, gain, skip)
+        mhat, noise_var = obs.mhat, None
+        gain_h = self.channel.coherent_gain(obs.h, "hc-search")
+        if gain_h is not None:  # fading with CSI: the grid posterior reads m̂/h, noise variance σ²/|h|²
+            mhat, gain2 = equalise(obs.mhat, gain_h)
+            with np.errstate(divide="ignore"):
+                noise_var = self.params.noise_var / gain2
+        step_obs = StepObs(obs.px, obs.py, obs.xi, mhat, gain, skip)
         out = StepOut(ax, ay, self.splits, self.visits)
         want_split = self.rules.xi_split and prm.context and self.t < self.config.steps_max
         n_old = len(store)
         if n_old:
-            self.backend.step(store, 0, n_old, True, want_split, step_obs, prm, out)
+            self.backend.step(store, 0, n_old, True, want_split, step_obs, prm, out, noise_var)
         new = np.flatnonzero(self.hc.record.phase2 & ~self.win & ~skip)
         if new.size:
             self.win[new] = True
@@ -162,7 +171,7 @@ class SearchScoutHalf:
             lam = np.minimum(h.lam, 1.0 / self.rules.entry_var)  # the mean kept, the variance widened
             scale = lam / h.lam
             self.backend.enter(store, new, Entry(obs.px, obs.py, lam, h.wx * scale, h.wy * scale), prm)
-            self.backend.step(store, n_old, len(store), False, want_split, step_obs, prm, out)
+            self.backend.step(store, n_old, len(store), False, want_split, step_obs, prm, out, noise_var)
         return ax, ay
 
 

@@ -666,7 +666,7 @@ class CompiledBackend:
 
     def step(
         self, store: SearchStore, r0: int, r1: int, update: bool, want_split: bool, obs: StepObs,
-        prm: SearchParams, out: StepOut,
+        prm: SearchParams, out: StepOut, noise_var: np.ndarray | None = None,
     ) -> None:
         if prm.search:
             store.reserve_visit(r0, r1)
@@ -678,7 +678,8 @@ class CompiledBackend:
             if prm.context:
                 xi_update(a, r0, r1, obs, prm.half_k)
             likelihood = add_clipped if prm.clipped else add_gaussian
-            likelihood(v, obs.px[rows], obs.py[rows], obs.mhat[rows], obs.d[rows], prm.noise_var, prm.floor)
+            var = prm.noise_var if noise_var is None else noise_var[rows]
+            likelihood(v, obs.px[rows], obs.py[rows], obs.mhat[rows], obs.d[rows], var, prm.floor)
             renormalise(v, prm.floor)
             update = False
         elif update:

@@ -48,14 +48,15 @@ def residual_factors(amp: np.ndarray, mh: np.ndarray, noise_var: float) -> tuple
 
 
 def add_gaussian(
-    a: StoreArrays, px: np.ndarray, py: np.ndarray, mh: np.ndarray, d: np.ndarray, noise_var: float,
-    floor: float,
+    a: StoreArrays, px: np.ndarray, py: np.ndarray, mh: np.ndarray, d: np.ndarray,
+    noise_var: float | np.ndarray, floor: float,
 ) -> None:
     """``residual=False``: HC's message ``d·(g − p)`` with the shared gain ``d``: ``ĝ = p + m̂/d``,
     per-axis precision ``2d²/σ²``, folded into the weights in the log domain.
 
     :param a: store rows (views).
     :param px: positions of their episodes, x (with ``py``, ``mh``, ``d``: per store row).
+    :param noise_var: σ², one for the game or one per store row (an equalised fading channel).
     :param floor: weights below it become 0.
     """
     half_prec = (1.0 / noise_var) * d * d
@@ -70,8 +71,8 @@ def add_gaussian(
 
 
 def add_clipped(
-    a: StoreArrays, px: np.ndarray, py: np.ndarray, mh: np.ndarray, d: np.ndarray, noise_var: float,
-    floor: float,
+    a: StoreArrays, px: np.ndarray, py: np.ndarray, mh: np.ndarray, d: np.ndarray,
+    noise_var: float | np.ndarray, floor: float,
 ) -> None:
     """``info=decentralized``'s phase-2 symbol, ``A·(clip(d·(g_x − p_x), ±1) + j·clip(d·(g_y − p_y), ±1))``
     (``A`` = DIAG, ``d`` the public gain): the exact log-likelihood ``−(m̂_x − s_x(c))²/σ²`` of every
@@ -79,10 +80,13 @@ def add_clipped(
 
     :param a: store rows (views).
     :param px: positions of their episodes, x (with ``py``, ``mh``, ``d``: per store row).
+    :param noise_var: σ², one for the game or one per store row (an equalised fading channel).
     :param floor: weights below it become 0.
     """
     idx = np.arange(a.Px.shape[1], dtype=np.float64)[None, :]
     inv_var = 1.0 / noise_var
+    if np.ndim(inv_var):
+        inv_var = np.asarray(inv_var)[:, None]
     for w, o, p, m in ((a.Px, a.ox, px, mh.real), (a.Py, a.oy, py, mh.imag)):
         s = DIAG * np.clip(d[:, None] * (o[:, None] + idx - p[:, None]), -1.0, 1.0)
         with np.errstate(divide="ignore"):
@@ -244,17 +248,19 @@ class NumpyBackend:
 
     def step(
         self, store: SearchStore, r0: int, r1: int, update: bool, want_split: bool, obs: StepObs,
-        prm: SearchParams, out: StepOut,
+        prm: SearchParams, out: StepOut, noise_var: np.ndarray | None = None,
     ) -> None:
         if prm.search:
             store.reserve_visit(r0, r1)
         a = store.view(r0, r1)
         if update:
-            self._update(a, obs, prm)
+            self._update(a, obs, prm, noise_var)
         self._choose(a, obs, want_split, prm, out)
 
     # -- the update ---------------------------------------------------------------------------------
-    def _update(self, a: StoreArrays, obs: StepObs, prm: SearchParams) -> None:
+    def _update(
+        self, a: StoreArrays, obs: StepObs, prm: SearchParams, noise_var: np.ndarray | None = None
+    ) -> None:
         """Fold ξ⁽ᵗ⁻¹⁾ and this step's symbol into the grid posterior (exact)."""
         rows = a.wrow
         px, py = obs.px[rows], obs.py[rows]
@@ -273,7 +279,8 @@ class NumpyBackend:
                 w *= np.where(lose, f[:, None], 1.0)
         else:
             likelihood = add_clipped if prm.clipped else add_gaussian
-            likelihood(a, px, py, mh, obs.d[rows], prm.noise_var, prm.floor)
+            var = prm.noise_var if noise_var is None else noise_var[rows]
+            likelihood(a, px, py, mh, obs.d[rows], var, prm.floor)
         renormalise(a, prm.floor)
 
     # -- the choice of the move -----------------------------------------------------------------------

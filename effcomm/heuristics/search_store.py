@@ -254,12 +254,13 @@ class SearchBackend(Protocol):
 
     def step(
         self, store: SearchStore, r0: int, r1: int, update: bool, want_split: bool, obs: StepObs,
-        prm: SearchParams, out: StepOut,
+        prm: SearchParams, out: StepOut, noise_var: np.ndarray | None = None,
     ) -> None:
         """One phase-2 scout step of store rows ``r0 … r1-1``: with ``update``, fold ξ and this step's
         symbol into the posterior; then choose the move (best unvisited cell or a ξ split when
         ``want_split``), record the landing cell and compute the next symbol map; the actions go to
-        ``out``."""
+        ``out``. ``noise_var``: σ² of each episode's ``obs.mhat`` where it is not the game's one
+        ``prm.noise_var`` (an equalised fading channel: m̂/h has σ²/|h|²; residual=false only)."""
 
     def guide(self, store: SearchStore, gx: np.ndarray, gy: np.ndarray, m: np.ndarray) -> None:
         """The guide's phase-2 residual symbols ``m[wrow]`` for treasures ``(gx, gy)`` (by episode)."""
