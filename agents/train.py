@@ -12,6 +12,10 @@ The run itself is :class:`agents.frontend.Trainer`'s; this module is R-MADDPG's 
   each of its evaluations ``eval/p_fail`` with ``eval/p_fail_ci_low`` / ``eval/p_fail_ci_high``, the other
   ``eval/…`` scalars and the ``eval/constellation`` and ``eval/rollout`` pictures;
   ``warm_start_evaluations.csv`` — the same evaluations as a table;
+* ``tb_shac/`` and ``shac_evaluations.csv`` — the same for the SHAC phase (``shac`` hyperparameter,
+  :mod:`agents.rmaddpg.shac`; after the warm start, before R-MADDPG's phase), whose evaluations play both
+  the online and the Polyak-averaged actors (column ``actors``); ``shac_value.pt`` — its value nets, its
+  options and the averaged actors (the model's actors are the deployed ones);
 * ``tb_1/`` — the R-MADDPG phase's events: ``train/…`` losses and exploration σ, ``rollout/…`` episode
   reward and success rate, ``eval/…`` periodic batched evaluation (p_fail and its interval, median final
   distance, fraction reaching ξ, the pictures);
@@ -22,11 +26,12 @@ The run itself is :class:`agents.frontend.Trainer`'s; this module is R-MADDPG's 
 
 ``--timesteps N`` is the run's whole budget in environment steps: the warm start comes first, each update
 charged ``batch_size x steps_max`` unrolled episode steps (:meth:`WarmStartOptions.episode_steps`); it runs
-the leading updates that fit (the full schedule's first ones), and R-MADDPG's phase gets what is left
-after the *whole* warm start, ``max(0, N - cost of all its updates)``. A budgeted run is thus the start
-of the unbudgeted one. Without ``--timesteps`` the run is the hyperparameters' (the whole warm start, then
-``n_timesteps`` R-MADDPG steps). A run whose budget fits no update of either phase keeps its networks'
-initialisation and skips the final evaluation.
+the leading updates that fit (the full schedule's first ones); SHAC comes next, each update charged
+``batch_size x horizon`` steps, with what is left after the whole warm start; and R-MADDPG's phase gets
+what is left after both whole phases, ``max(0, N - cost of all their updates)``. A budgeted run is thus
+the start of the unbudgeted one. Without ``--timesteps`` the run is the hyperparameters' (the whole warm
+start, the whole SHAC phase, then ``n_timesteps`` R-MADDPG steps). A run whose budget fits no update of
+any phase keeps its networks' initialisation and skips the final evaluation.
 
 Training episodes come from stream ``seed + 1_000_000`` and the in-training evaluation set from stream
 ``seed + 2_000_000``, so neither overlaps the final evaluation's episodes (seed ``seed + 3_000_000``).
@@ -94,6 +99,14 @@ WARM_START_SEED_OFFSET = 4_000_000
 WARM_START_CHECKPOINT = "warm_start_checkpoint.pt"
 #: The warm start's TensorBoard folder in the run folder (SB3's own run is ``tb_1``).
 WARM_START_TB = "tb_warm_start"
+#: Seed offset of SHAC's own episode generator (and of its value net's initialisation).
+SHAC_SEED_OFFSET = 5_000_000
+#: An interrupted SHAC phase leaves its resumable state here, in the run folder (`--resume` continues it).
+SHAC_CHECKPOINT = "shac_checkpoint.pt"
+#: SHAC's TensorBoard folder, evaluations and value nets in the run folder.
+SHAC_TB = "tb_shac"
+SHAC_EVALUATIONS = "shac_evaluations.csv"
+SHAC_VALUE = "shac_value.pt"
 HYPERPARAMS = Path(__file__).with_name("hyperparams") / "rmaddpg.yml"
 #: Table I's R-MADDPG without the warm start (also what the RL Zoo route trains by default).
 HYPERPARAMS_PAPER = Path(__file__).with_name("hyperparams") / "rmaddpg_paper.yml"
@@ -123,6 +136,9 @@ RUN_KEYS = {
     "warm_start",
     "warm_start_eval_every",
 }
+#: Keys of the SHAC phase (``shac`` holds :class:`~agents.rmaddpg.shac.ShacOptions` fields), read by
+#: ``effcomm train`` only: RL Zoo's route does not run SHAC, so they are not :data:`RUN_KEYS`.
+SHAC_KEYS = {"shac", "shac_eval_every"}
 
 
 def algo_keys() -> set[str]:
@@ -142,7 +158,7 @@ def load_hyperparams(env_id: str, path: Path, overrides: list[str]) -> dict[str,
     :raises ValueError: unreadable file, unknown key, malformed override.
     """
     params = read_hyperparams(env_id, path, overrides)
-    unknown = sorted(set(params) - algo_keys() - RUN_KEYS)
+    unknown = sorted(set(params) - algo_keys() - RUN_KEYS - SHAC_KEYS)
     if unknown:
         raise ValueError(f"unknown hyperparameter(s): {', '.join(unknown)}")
     for key in ("learning_rate", "noise_decay", "noise_scale", "noise_min", "gamma", "tau"):
@@ -162,15 +178,33 @@ def validate_run(params: dict[str, Any]) -> None:
         if not isinstance(value, int) or isinstance(value, bool) or value < 1:
             raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
     steps = params.get("n_timesteps")
-    low = 0 if warm_start_options(params).total_updates > 0 else 1  # a warm start alone is a run too
+    # a warm start or a SHAC phase alone is a run too
+    low = 0 if warm_start_options(params).total_updates > 0 or shac_options(params).updates > 0 else 1
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < low:
         raise ValueError(f"n_timesteps must be an integer >= {low}, got {steps!r}")
-    for key in ("eval_freq", "checkpoint_freq", "final_eval_episodes", "warm_start_eval_every"):
-        value = params.get(key)
+    for key in (
+        "eval_freq",
+        "checkpoint_freq",
+        "final_eval_episodes",
+        "warm_start_eval_every",
+        "shac_eval_every",
+    ):
+        value = params.get(key) if key != "shac_eval_every" else params.get(key) or 0
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise ValueError(f"{key} must be an integer >= 0, got {value!r}")
     learning_rate_schedule(params.get("learning_rate"))
     warm_start_options(params)
+    shac_options(params)
+
+
+def shac_options(params: dict[str, Any]) -> Any:
+    """The :class:`~agents.rmaddpg.shac.ShacOptions` of the ``shac`` hyperparameter (absent: no SHAC).
+
+    :param params: resolved hyperparameters. :raises ValueError: unknown field or bad value.
+    """
+    from agents.rmaddpg.shac import ShacOptions
+
+    return ShacOptions.from_mapping(params.get("shac"))
 
 
 def warm_start_options(params: dict[str, Any]) -> Any:
@@ -224,24 +258,41 @@ class RMADDPGTrainer(Trainer):
         super().__init__(args)
         self.warm: Any = None  # WarmStartOptions
         self.warm_updates = 0  # the warm start's updates in this run (all, or those the budget fits)
+        self.shac: Any = None  # ShacOptions
+        self.shac_updates = 0  # SHAC's updates in this run (all, or those the budget fits)
+        self.earlier_warm: Any = None  # a resumed SHAC phase: the interrupted leg's warm start record
         self.budget: dict[str, Any] | None = None
         self.source: Any = None  # --init-from's model
 
     @property
+    def shac_resume(self) -> bool:
+        """``--resume RUN/shac_checkpoint.pt``: an interrupted SHAC phase goes on (its warm start is done)."""
+        return self.args.resume is not None and Path(self.args.resume).name == SHAC_CHECKPOINT
+
+    @property
     def warm_resume(self) -> bool:
         """``--resume RUN/warm_start_checkpoint.pt``: an interrupted warm start goes on."""
-        return self.args.resume is not None and Path(self.args.resume).suffix == ".pt"
+        return (
+            self.args.resume is not None and Path(self.args.resume).suffix == ".pt" and not self.shac_resume
+        )
 
     @property
     def resumed(self) -> bool:
-        return self.args.resume is not None and not self.warm_resume
+        return self.args.resume is not None and not self.warm_resume and not self.shac_resume
 
     def check_options(self) -> None:
         from agents.loading import load_rmaddpg
 
         args = self.args
-        # --resume takes an SB3 checkpoint (.zip) or an interrupted warm start (warm_start_checkpoint.pt)
-        if self.warm_resume:
+        # --resume takes an SB3 checkpoint (.zip), an interrupted warm start (warm_start_checkpoint.pt) or
+        # an interrupted SHAC phase (shac_checkpoint.pt)
+        if self.shac_resume:
+            from agents.rmaddpg.shac import load_checkpoint as load_shac_checkpoint
+
+            if not Path(args.resume).is_file():
+                raise ValueError(f"{args.resume}: checkpoint not found")
+            load_shac_checkpoint(Path(args.resume))
+        elif self.warm_resume:
             from agents.rmaddpg.warmstart import load_checkpoint
 
             if not Path(args.resume).is_file():
@@ -262,6 +313,8 @@ class RMADDPGTrainer(Trainer):
         the game."""
         self.warm = warm_start_options(params)
         self.warm_updates = self.warm.total_updates
+        self.shac = shac_options(params)
+        self.shac_updates = self.shac.updates
         budget = self.args.timesteps
         if budget is None:
             return
@@ -270,11 +323,21 @@ class RMADDPGTrainer(Trainer):
         steps_max = int(config.steps_max)
         whole = self.warm.episode_steps(self.warm.total_updates, steps_max)
         self.warm_updates = self.warm.updates_within(budget, steps_max)
-        params["n_timesteps"] = max(budget - whole, 0)
+        self.shac_updates = self.shac.updates_within(budget - whole)
+        whole_shac = self.shac.episode_steps(self.shac.updates)
+        params["n_timesteps"] = max(budget - whole - whole_shac, 0)
         self.budget = {
             "timesteps": budget,
             "warm_start_updates": self.warm_updates,
             "warm_start_episode_steps": self.warm.episode_steps(self.warm_updates, steps_max),
+            **(
+                {
+                    "shac_updates": self.shac_updates,
+                    "shac_episode_steps": self.shac.episode_steps(self.shac_updates),
+                }
+                if self.shac.updates
+                else {}
+            ),
             "rmaddpg_timesteps": params["n_timesteps"],
         }
 
@@ -320,8 +383,8 @@ class RMADDPGTrainer(Trainer):
         return model
 
     def resume_run_dir(self, checkpoint: Path, env_id: str) -> Path:
-        if self.warm_resume:
-            return checkpoint.parent  # the interrupted warm start's own folder
+        if self.warm_resume or self.shac_resume:
+            return checkpoint.parent  # the interrupted warm start's (or SHAC phase's) own folder
         return super().resume_run_dir(checkpoint, env_id)
 
     def check_run_dir(self, run_dir: Path) -> None:
@@ -329,6 +392,13 @@ class RMADDPGTrainer(Trainer):
             raise ValueError(
                 f"{run_dir} holds an interrupted warm start: continue it with --resume "
                 f"{run_dir / WARM_START_CHECKPOINT} or choose another --run-dir"
+            )
+        if self.shac_resume:  # the interrupted leg's warm start, before config.yml is rewritten
+            self.earlier_warm = yaml_record(run_dir / "config.yml").get("warm_start")
+        if not self.shac_resume and (run_dir / SHAC_CHECKPOINT).exists():
+            raise ValueError(
+                f"{run_dir} holds an interrupted SHAC phase: continue it with --resume "
+                f"{run_dir / SHAC_CHECKPOINT} or choose another --run-dir"
             )
 
     def record_options(self) -> dict[str, Any]:
@@ -345,8 +415,36 @@ class RMADDPGTrainer(Trainer):
     def before_learn(
         self, config: Any, params: dict[str, Any], record: dict[str, Any], run_dir: Path
     ) -> None:
-        """The warm start (its budgeted updates), unless an SB3 checkpoint is resumed."""
-        if self.resumed or self.warm.total_updates == 0:
+        """The warm start (its budgeted updates), then SHAC's, unless an SB3 checkpoint is resumed (a
+        resumed SHAC phase skips the finished warm start)."""
+        if self.resumed:
+            return
+        if not self.shac_resume:
+            self.warm_start_phase(config, params, record, run_dir)
+        if self.shac.updates == 0:
+            return
+        if self.shac_updates == 0:
+            record["shac"] = {"updates": 0, "planned_updates": self.shac.updates}
+            return
+        if self.shac_resume and self.earlier_warm is not None:
+            record["warm_start"] = self.earlier_warm  # the leg that was interrupted ran it
+        record["shac"] = run_shac(
+            self.model,
+            config,
+            self.shac,
+            self.args,
+            int(params["eval_episodes"]),
+            int(params.get("shac_eval_every") or 0),
+            run_dir,
+            max_updates=self.shac_updates,
+        )
+
+    def warm_start_phase(
+        self, config: Any, params: dict[str, Any], record: dict[str, Any], run_dir: Path
+    ) -> None:
+        """The warm start (its budgeted updates). :param config: the game. :param params: the
+        hyperparameters. :param record: ``config.yml``. :param run_dir: the run folder."""
+        if self.warm.total_updates == 0:
             return
         if self.warm_updates == 0:
             record["warm_start"] = {"updates": 0, "planned_updates": self.warm.total_updates}
@@ -374,7 +472,13 @@ class RMADDPGTrainer(Trainer):
 
     def run_made_no_update(self, record: dict[str, Any]) -> bool:
         warm = record.get("warm_start") or {}
-        return self.model._n_updates == 0 and not warm.get("updates") and self.source is None
+        shac = record.get("shac") or {}
+        return (
+            self.model._n_updates == 0
+            and not warm.get("updates")
+            and not shac.get("updates")
+            and self.source is None
+        )
 
     def batched_policy(self, name: str) -> Any:
         from agents.loading import RMADDPGBatchedPolicy
@@ -475,6 +579,122 @@ def run_warm_start(
         images.close()
         logger.close()
     summary.update(eval_episodes=n_eval, eval_p_fail=row["p_fail"])
+    return summary
+
+
+def yaml_record(path: Path) -> dict[str, Any]:
+    """The mapping in a ``config.yml`` ({} if absent or unreadable). :param path: the file."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def run_shac(
+    model: Any,
+    config: Any,
+    options: Any,
+    args: argparse.Namespace,
+    n_eval: int,
+    eval_every: int,
+    run_dir: Path,
+    max_updates: int | None = None,
+) -> dict:
+    """Train the actors with SHAC (:mod:`agents.rmaddpg.shac`), evaluating the online and the averaged
+    actors every ``eval_every`` updates and at the end on the in-training evaluation set (stream
+    ``seed + EVAL_STREAM_OFFSET``), one row each in ``shac_evaluations.csv``, and monitoring every update
+    in TensorBoard (``tb_shac/``: ``train/…`` and, at the evaluations, ``eval/…`` of the online actors and
+    ``eval_averaged/p_fail``). The value nets end in ``shac_value.pt``.
+
+    :param model: the model (its actors are trained). :param config: the game. :param options: SHAC's
+        options. :param args: the run's options. :param n_eval: evaluation episodes. :param eval_every:
+        updates between evaluations (0: only at the end). :param run_dir: the run folder.
+    :param max_updates: the budget's updates (None: all).
+    """
+    from stable_baselines3.common.logger import configure
+
+    from agents.callbacks import EvalImages, append_csv_row, record_evaluation, record_pictures
+    from agents.loading import RMADDPGBatchedPolicy, play_episodes
+    from agents.rmaddpg.shac import shac
+
+    csv_path = run_dir / SHAC_EVALUATIONS
+    total = options.updates if max_updates is None else min(max_updates, options.updates)
+    logger = configure(str(run_dir / SHAC_TB), ["tensorboard"])
+    images = EvalImages(config, args.seed + EVAL_STREAM_OFFSET)
+    last: dict[str, Any] = {}
+
+    def evaluate(update: int, summary: dict[str, Any], run: Any) -> None:
+        for actors, policy in (("online", model.policy), ("averaged", run.averaged_copy())):
+            start = time.perf_counter()
+            result = play_episodes(
+                RMADDPGBatchedPolicy(policy), config, n_eval, args.seed + EVAL_STREAM_OFFSET
+            )
+            row = {
+                "shac_updates": update,
+                "actors": actors,
+                "wall_seconds": summary.get("seconds"),
+                "objective": summary.get("objective"),
+                "value_loss": summary.get("value_loss"),
+                **{k: v for k, v in result.to_dict().items() if k != "ci95"},
+                "ci95_low": result.ci95[0],
+                "ci95_high": result.ci95[1],
+                "eval_seconds": round(time.perf_counter() - start, 2),
+            }
+            append_csv_row(csv_path, row)
+            last[actors] = row
+            if actors == "online":
+                record_evaluation(logger, row)
+                record_pictures(logger, images, RMADDPGBatchedPolicy(policy), f"@ {update} SHAC updates")
+            else:
+                logger.record("eval_averaged/p_fail", row["p_fail"])
+            if args.verbose >= 1:
+                print(
+                    f"shac eval @ {update} ({actors}): p_fail {row['p_fail']:.4g} "
+                    f"[{row['ci95_low']:.3g}, {row['ci95_high']:.3g}]",
+                    flush=True,
+                )
+        logger.dump(update)
+        model.policy.set_training_mode(True)
+
+    def monitor(update: int, summary: dict[str, Any]) -> None:
+        for key in ("objective", "window_reward", "p_fail_batch", "learning_rate", "grad_norm", "value_loss"):
+            logger.record(f"train/{key}", summary[key])
+        logger.record("train/target_mean", summary["target_mean"])
+        logger.record("train/episode_steps", options.episode_steps(update))
+        logger.record("train/n_updates", update)
+        if not (eval_every and update % eval_every == 0) and update < total:
+            logger.dump(update)  # else the evaluation's dump writes these too
+
+    def log(update: int, summary: dict[str, Any], run: Any) -> None:
+        if args.verbose >= 1:
+            print(f"shac {update}/{total}: {summary}", flush=True)
+        if (eval_every and update % eval_every == 0) or update == total:
+            evaluate(update, summary, run)
+
+    try:
+        summary = shac(
+            model.policy,
+            config,
+            options,
+            seed=args.seed + SHAC_SEED_OFFSET,
+            log=log,
+            log_every=eval_every or 50,
+            checkpoint=run_dir / SHAC_CHECKPOINT,  # a resumed phase's run folder is its checkpoint's
+            max_updates=max_updates,
+            on_update=monitor,
+            value_path=run_dir / SHAC_VALUE,
+        )
+    finally:
+        images.close()
+        logger.close()
+    summary.update(
+        eval_episodes=n_eval,
+        deployed=options.deploy,
+        **{f"eval_p_fail_{actors}": row["p_fail"] for actors, row in last.items()},
+    )
     return summary
 
 
