@@ -486,6 +486,27 @@ class RMADDPGTrainer(Trainer):
         return RMADDPGBatchedPolicy(self.model.policy, name=f"{self.algo}:{name}")
 
 
+def evaluation_row(policy: Any, config: Any, n_eval: int, stream: int, **lead: Any) -> dict[str, Any]:
+    """One row of a training phase's evaluations CSV: ``lead``'s columns, then ``n_eval`` episodes of stream
+    ``stream`` played by ``policy``'s actors (:func:`agents.loading.play_episodes`), ``ci95`` as
+    ``ci95_low`` / ``ci95_high``, and the evaluation's seconds.
+
+    :param policy: an R-MADDPG policy. :param config: the game. :param n_eval: episodes.
+    :param stream: their stream. :param lead: the row's first columns (update count, wall time, …).
+    """
+    from agents.loading import RMADDPGBatchedPolicy, play_episodes
+
+    start = time.perf_counter()
+    result = play_episodes(RMADDPGBatchedPolicy(policy), config, n_eval, stream)
+    return {
+        **lead,
+        **{k: v for k, v in result.to_dict().items() if k != "ci95"},
+        "ci95_low": result.ci95[0],
+        "ci95_high": result.ci95[1],
+        "eval_seconds": round(time.perf_counter() - start, 2),
+    }
+
+
 def run_warm_start(
     model: Any,
     config: Any,
@@ -509,7 +530,7 @@ def run_warm_start(
     from stable_baselines3.common.logger import configure
 
     from agents.callbacks import EvalImages, append_csv_row, record_evaluation, record_pictures
-    from agents.loading import RMADDPGBatchedPolicy, play_episodes
+    from agents.loading import RMADDPGBatchedPolicy
     from agents.rmaddpg.warmstart import warm_start
 
     csv_path = run_dir / "warm_start_evaluations.csv"
@@ -519,19 +540,15 @@ def run_warm_start(
     images = EvalImages(config, args.seed + EVAL_STREAM_OFFSET)
 
     def evaluate(update: int, summary: dict[str, Any]) -> dict[str, Any]:
-        start = time.perf_counter()
-        result = play_episodes(
-            RMADDPGBatchedPolicy(model.policy), config, n_eval, args.seed + EVAL_STREAM_OFFSET
+        row = evaluation_row(
+            model.policy,
+            config,
+            n_eval,
+            args.seed + EVAL_STREAM_OFFSET,
+            warm_updates=update,
+            wall_seconds=summary.get("seconds"),
+            batch_return=summary.get("return"),
         )
-        row = {
-            "warm_updates": update,
-            "wall_seconds": summary.get("seconds"),
-            "batch_return": summary.get("return"),
-            **{k: v for k, v in result.to_dict().items() if k != "ci95"},
-            "ci95_low": result.ci95[0],
-            "ci95_high": result.ci95[1],
-            "eval_seconds": round(time.perf_counter() - start, 2),
-        }
         append_csv_row(csv_path, row)
         record_evaluation(logger, row)
         record_pictures(logger, images, RMADDPGBatchedPolicy(model.policy), f"@ {update} warm-start updates")
@@ -617,7 +634,7 @@ def run_shac(
     from stable_baselines3.common.logger import configure
 
     from agents.callbacks import EvalImages, append_csv_row, record_evaluation, record_pictures
-    from agents.loading import RMADDPGBatchedPolicy, play_episodes
+    from agents.loading import RMADDPGBatchedPolicy
     from agents.rmaddpg.shac import shac
 
     csv_path = run_dir / SHAC_EVALUATIONS
@@ -628,21 +645,17 @@ def run_shac(
 
     def evaluate(update: int, summary: dict[str, Any], run: Any) -> None:
         for actors, policy in (("online", model.policy), ("averaged", run.averaged_copy())):
-            start = time.perf_counter()
-            result = play_episodes(
-                RMADDPGBatchedPolicy(policy), config, n_eval, args.seed + EVAL_STREAM_OFFSET
+            row = evaluation_row(
+                policy,
+                config,
+                n_eval,
+                args.seed + EVAL_STREAM_OFFSET,
+                shac_updates=update,
+                actors=actors,
+                wall_seconds=summary.get("seconds"),
+                objective=summary.get("objective"),
+                value_loss=summary.get("value_loss"),
             )
-            row = {
-                "shac_updates": update,
-                "actors": actors,
-                "wall_seconds": summary.get("seconds"),
-                "objective": summary.get("objective"),
-                "value_loss": summary.get("value_loss"),
-                **{k: v for k, v in result.to_dict().items() if k != "ci95"},
-                "ci95_low": result.ci95[0],
-                "ci95_high": result.ci95[1],
-                "eval_seconds": round(time.perf_counter() - start, 2),
-            }
             append_csv_row(csv_path, row)
             last[actors] = row
             if actors == "online":

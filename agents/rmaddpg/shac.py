@@ -55,7 +55,7 @@ import torch
 from torch import nn
 
 from agents.rmaddpg.policies import RMADDPGPolicy
-from agents.rmaddpg.warmstart import sample_snr_db
+from agents.rmaddpg.warmstart import game_step, sample_snr_db
 from effcomm.channel import AWGNChannel
 from effcomm.envs import rules
 from effcomm.envs.config import GuideScoutConfig
@@ -389,22 +389,10 @@ class Shac:
         with torch.set_grad_enabled(train_actors):
             for _ in range(h):
                 states.append(value_features(policy, config, px, py, g, xi, t, b1, b2, snr).detach())
-                p = torch.stack((px, py), dim=1)
-                o1 = torch.cat((p, g), dim=1)
-                m, b1 = policy.guide(o1, b1) if snr is None else policy.guide(o1, b1, snr_db=snr)
                 z = std * torch.randn((n, 2), generator=self.generator).to(self.device)
-                mhat = policy.channel(m, z)
-                o2 = torch.cat((p, xi.to(p.dtype).unsqueeze(1)), dim=1)
-                a, b2 = policy.scout(mhat, o2, b2) if snr is None else policy.scout(mhat, o2, b2, snr_db=snr)
-                px_new = rules.move(px, k * a[:, 0], k, float(config.height), xp=torch)
-                py_new = rules.move(py, k * a[:, 1], k, float(config.width), xp=torch)
-                if config.reward_distance == "after":
-                    ux, uy = g[:, 0] - px_new, g[:, 1] - py_new
-                else:
-                    ux, uy = g[:, 0] - px, g[:, 1] - py
-                dist_inf = rules.linf(g[:, 0] - px_new, g[:, 1] - py_new, xp=torch)
-                terminated = rules.arrived(dist_inf).detach()
-                reward = rules.shaping_reward(ux, uy, config.steps_max, terminated, xp=torch)
+                px_new, py_new, reward, terminated, dist_inf, b1, b2 = game_step(
+                    policy, config, px, py, g, xi, b1, b2, z, snr
+                )
                 objective = objective + (disc * reward).sum()
                 t = t + 1
                 done = terminated | (t >= config.steps_max)

@@ -192,6 +192,51 @@ def sample_episodes(
     return g.to(device), z.to(device)
 
 
+def game_step(
+    policy: RMADDPGPolicy,
+    config: GuideScoutConfig,
+    px: torch.Tensor,
+    py: torch.Tensor,
+    g: torch.Tensor,
+    xi: torch.Tensor,
+    b1: torch.Tensor,
+    b2: torch.Tensor,
+    z: torch.Tensor,
+    snr: torch.Tensor | None = None,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One step of the game in torch, differentiable in the actors' outputs: o₁ = (p, g) → m = π_θ1(o₁, b₁)
+    → m̂ = P(m) + z (the policy's channel layer, Eq. 13) → a = π_θ2(m̂, p, ξ, b₂) → p' (the game's move) and
+    the step's reward (Eqs. 9–11), all with :mod:`effcomm.envs.rules`.
+
+    :param policy: the actors. :param config: the game.
+    :param px: positions ``(B,)``. :param py: positions ``(B,)``. :param g: treasures ``(B, 2)``.
+    :param xi: context bits ``(B,)``. :param b1: the guide's memory ``(B, H)``.
+    :param b2: the scout's memory ``(B, H)``.
+    :param z: the step's scaled channel noise ``(B, 2)``.
+    :param snr: the rows' SNRs ``(B, 1)`` for an SNR-conditioned policy (None: not fed).
+    :return: ``(px', py', reward, terminated, dist_inf, b1', b2')``; ``terminated`` and ``dist_inf`` (the
+        L∞ distance after the move) are what the next ξ and the arrival test read.
+    """
+    k = float(config.k)
+    p = torch.stack((px, py), dim=1)
+    o1 = torch.cat((p, g), dim=1)
+    # (A policy without the SNR feature is called exactly as before the feature existed.)
+    m, b1 = policy.guide(o1, b1) if snr is None else policy.guide(o1, b1, snr_db=snr)
+    mhat = policy.channel(m, z)
+    o2 = torch.cat((p, xi.to(p.dtype).unsqueeze(1)), dim=1)
+    a, b2 = policy.scout(mhat, o2, b2) if snr is None else policy.scout(mhat, o2, b2, snr_db=snr)
+    px_new = rules.move(px, k * a[:, 0], k, float(config.height), xp=torch)
+    py_new = rules.move(py, k * a[:, 1], k, float(config.width), xp=torch)
+    if config.reward_distance == "after":
+        ux, uy = g[:, 0] - px_new, g[:, 1] - py_new
+    else:
+        ux, uy = g[:, 0] - px, g[:, 1] - py
+    dist_inf = rules.linf(g[:, 0] - px_new, g[:, 1] - py_new, xp=torch)
+    terminated = rules.arrived(dist_inf).detach()
+    reward = rules.shaping_reward(ux, uy, config.steps_max, terminated, xp=torch)
+    return px_new, py_new, reward, terminated, dist_inf, b1, b2
+
+
 def unrolled_return(
     policy: RMADDPGPolicy,
     config: GuideScoutConfig,
@@ -233,22 +278,10 @@ def unrolled_return(
             snr_db = torch.full((n, 1), config.snr_db, device=device)
         snr = snr_db.to(device=device, dtype=torch.float32).reshape(n, 1)
     for t in range(config.steps_max):
-        p = torch.stack((px, py), dim=1)
-        o1 = torch.cat((p, g), dim=1)
-        # (A policy without the SNR feature is called exactly as before the feature existed.)
-        m, b1 = policy.guide(o1, b1) if snr is None else policy.guide(o1, b1, snr_db=snr)
-        mhat = policy.channel(m, z[t, rows])
-        o2 = torch.cat((p, xi.to(p.dtype).unsqueeze(1)), dim=1)
-        a, b2 = policy.scout(mhat, o2, b2) if snr is None else policy.scout(mhat, o2, b2, snr_db=snr)
-        px_new = rules.move(px, k * a[:, 0], k, float(config.height), xp=torch)
-        py_new = rules.move(py, k * a[:, 1], k, float(config.width), xp=torch)
-        if config.reward_distance == "after":
-            ux, uy = g[:, 0] - px_new, g[:, 1] - py_new
-        else:
-            ux, uy = g[:, 0] - px, g[:, 1] - py
-        dist_inf = rules.linf(g[:, 0] - px_new, g[:, 1] - py_new, xp=torch)
-        terminated = rules.arrived(dist_inf).detach()
-        total = total.index_add(0, rows, rules.shaping_reward(ux, uy, config.steps_max, terminated, xp=torch))
+        px_new, py_new, reward, terminated, dist_inf, b1, b2 = game_step(
+            policy, config, px, py, g, xi, b1, b2, z[t, rows], snr
+        )
+        total = total.index_add(0, rows, reward)
         xi = rules.context_bit(dist_inf.detach(), k, config.context)
         px, py = px_new, py_new
         if bool(terminated.any()):  # arrived episodes end, as in the environment: drop their rows
