@@ -19,6 +19,8 @@ machine's speed (:func:`calibration_s` of ``bench_eval.py``):
   torch operations an update dispatches;
 * ``env steps/s`` — :class:`~effcomm.envs.vec_env.GuideScoutVecEnv` (32 episodes) with random actions;
 * ``rollout steps/s`` — R-MADDPG's data collection (joint actor + critic memory + replay insert);
+* with ``--compare-inference MODEL.zip …`` instead of any timing: what the fused inference changes in the
+  results (:func:`compare_inference`);
 * with ``--eval-episodes N`` (0 to skip): evaluating a checkpoint decentrally on N episodes against
   HC (2 Phase) on the same episodes (``effcomm eval``'s evaluator, ``--workers`` processes; with
   ``--workers 1`` also the checkpoint with its actors run in one call a step instead of row blocks),
@@ -29,13 +31,18 @@ machine's speed (:func:`calibration_s` of ``bench_eval.py``):
   floor are measured in each of ``--eval-rounds`` interleaved rounds (best of each kept), and the
   ratios of each inference to the floor are printed (target: ≤ 1.5× for the default); the floor is
   also timed in ``--workers`` processes at once (:func:`parallel_products_s`: the cores, caches and
-  memory shared as in the evaluation), and the ratios to that floor printed beside.
+  memory shared as in the evaluation), and the ratios to that floor printed beside; and, since the
+  machine may be shared, the same ratios in CPU time (the evaluating process and its workers, against
+  the floor's CPU time: what other load takes of the cores drops out) and the load average before and
+  after the evaluations.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import sys
 import time
 from pathlib import Path
@@ -49,27 +56,37 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_eval import calibration_s  # noqa: E402
 
 
-def best_of(fns: dict[str, Any], repeat: int, calls: int) -> dict[str, float]:
-    """Seconds per call of each function: best of ``repeat`` interleaved rounds of ``calls`` calls."""
+def best_of(fns: dict[str, Any], repeat: int, calls: int, clock: Any = time.perf_counter) -> dict[str, float]:
+    """Seconds per call of each function: best of ``repeat`` interleaved rounds of ``calls`` calls, by
+    ``clock`` (wall time by default)."""
     best = {name: float("inf") for name in fns}
     for fn in fns.values():
         fn()  # warm-up
     for _ in range(repeat):
         for name, fn in fns.items():
-            start = time.perf_counter()
+            start = clock()
             for _ in range(calls):
                 fn()
-            best[name] = min(best[name], (time.perf_counter() - start) / calls)
+            best[name] = min(best[name], (clock() - start) / calls)
     return best
 
 
-def actor_products_s(policy: Any, rows: int | None = None, repeat: int = 5, calls: int = 200) -> float:
+def cpu_seconds() -> float:
+    """CPU seconds used so far by this process and its reaped children (user + system)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def actor_products_s(
+    policy: Any, rows: int | None = None, repeat: int = 5, calls: int = 200, clock: Any = time.perf_counter
+) -> float:
     """Seconds per episode step of the matrix products alone of a checkpoint's two actors (every
     ``Linear``, the GRU cell's two products and the head, as ``torch.addmm`` on ``rows``-row blocks like
     the evaluator's), per row: what evaluating a checkpoint costs at least, beyond the game itself.
 
     :param policy: an ``RMADDPGPolicy``. :param rows: rows per call (default: the evaluator's block,
         ``agents.loading.BLOCK_ROWS``). :param repeat: rounds (best is kept). :param calls: calls per round.
+    :param clock: the clock (``time.perf_counter``: wall time; ``time.process_time``: CPU time).
     """
     from agents.loading import BLOCK_ROWS
 
@@ -86,7 +103,7 @@ def actor_products_s(policy: Any, rows: int | None = None, repeat: int = 5, call
             torch.addmm(b, x, w.t())
 
     with torch.inference_mode():
-        return best_of({"products": step}, repeat, calls)["products"] / rows
+        return best_of({"products": step}, repeat, calls, clock)["products"] / rows
 
 
 _PARALLEL: dict[str, Any] = {}
@@ -157,6 +174,41 @@ def replay_products(products: list[Any]) -> tuple[Any, float]:
     return run, flop
 
 
+def compare_inference(models: list[Path], episodes: int, seed: int) -> list[dict[str, Any]]:
+    """Each checkpoint played with ``inference=fused`` and ``inference=torch`` on episodes ``0 … episodes-1``
+    of ``seed`` at 0 dB and 45 steps (one worker): both paths' failures and mean lengths, the episodes that
+    end at another step and those with another outcome (printed as a table row each).
+
+    :param models: R-MADDPG checkpoints. :param episodes: episodes. :param seed: the episodes' seed.
+    """
+    from agents.loading import load_batched_policy
+    from effcomm.envs import GuideScoutConfig
+    from effcomm.evaluation import failure_probability
+
+    rows = []
+    heads = ["model", "failures, torch", "failures, fused", "mean steps, torch", "mean steps, fused"]
+    print("| " + " | ".join([*heads, "other step", "other outcome"]) + " |")
+    for model in models:
+        fused = load_batched_policy(str(model))
+        config = GuideScoutConfig(snr_db=0.0, steps_max=45, context=fused.policy.context)
+        out = {}
+        for mode, policy in (("fused", fused), ("torch", load_batched_policy(f"{model}:inference=torch"))):
+            out[mode] = failure_probability(policy, config, episodes, seed, return_outcomes=True)
+        (rf, of), (rt, ot) = out["fused"], out["torch"]
+        row = {
+            "model": str(model),
+            "failures": {"torch": rt.failures, "fused": rf.failures},
+            "mean_steps": {"torch": rt.mean_steps, "fused": rf.mean_steps},
+            "other_step": int(np.count_nonzero(of.steps != ot.steps)),
+            "other_outcome": int(np.count_nonzero(of.arrived != ot.arrived)),
+        }
+        rows.append(row)
+        name = model.parent.name
+        cells = f"{rt.failures} | {rf.failures} | {rt.mean_steps:.5f} | {rf.mean_steps:.5f}"
+        print(f"| `{name}` | {cells} | {row['other_step']} | {row['other_outcome']} |", flush=True)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--threads", type=int, default=1)
@@ -170,8 +222,25 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--eval-rounds", type=int, default=2, help="interleaved rounds of the evaluations")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--options", action="store_true", help="also the twin-critic and sequence options")
+    parser.add_argument(
+        "--compare-inference",
+        nargs="+",
+        type=Path,
+        default=None,
+        metavar="MODEL.zip",
+        help="instead of timing: play each checkpoint with the fused inference and torch's modules on the "
+        "same episodes (--compare-episodes of seed --compare-seed at 0 dB, 45 steps, one worker) and count "
+        "the episodes that differ",
+    )
+    parser.add_argument("--compare-episodes", type=int, default=100_000)
+    parser.add_argument("--compare-seed", type=int, default=0)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
+    if args.compare_inference:
+        compared = compare_inference(args.compare_inference, args.compare_episodes, args.compare_seed)
+        if args.json is not None:
+            args.json.write_text(json.dumps(compared, indent=2) + "\n")
+        return {"compare_inference": compared}
 
     import yaml
     from stable_baselines3 import TD3
@@ -271,42 +340,64 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if args.workers == 1:  # the evaluator's workers build their policy from a spec: objects need 1
             specs[f"{ckpt}, one call a step"] = RMADDPGBatchedPolicy(policy, block_rows=None)
         timing: dict[str, float] = {}
+        cpu: dict[str, float] = {}
         row_steps = 0.0
-        floor_per_row = floor_parallel = float("inf")
+        floor_per_row = floor_parallel = floor_cpu_per_row = float("inf")
+        load_before = os.getloadavg()
         for _ in range(args.eval_rounds):  # interleaved: every evaluation and the floor in each round
             for name, spec in specs.items():
+                used = cpu_seconds()
                 r = failure_probability(spec, config, args.eval_episodes, seed=1, workers=args.workers)
+                cpu[name] = min(cpu.get(name, float("inf")), cpu_seconds() - used)
                 timing[name] = min(timing.get(name, float("inf")), r.seconds)
                 if name == ckpt:
                     row_steps = r.episodes * r.mean_steps
             floor_per_row = min(floor_per_row, actor_products_s(policy, repeat=3, calls=100))
+            floor_cpu_per_row = min(
+                floor_cpu_per_row, actor_products_s(policy, repeat=3, calls=100, clock=time.process_time)
+            )
             floor_parallel = min(floor_parallel, parallel_products_s(policy, args.workers))
+        load_after = os.getloadavg()
         floor = row_steps * floor_per_row / args.workers
         floor_shared = row_steps * floor_parallel / args.workers
+        floor_cpu = row_steps * floor_cpu_per_row
         results["eval_seconds"] = timing
+        results["eval_cpu_seconds"] = cpu
         results["eval_ratio"] = timing[ckpt] / timing["hc-2phase"]
         results["eval_products_floor_s"] = floor
         results["eval_products_floor_workers_s"] = floor_shared
+        results["eval_products_floor_cpu_s"] = floor_cpu
         results["eval_floor_ratio"] = {"fused": timing[ckpt] / floor, "torch": timing[torch_path] / floor}
         results["eval_floor_workers_ratio"] = {
             "fused": timing[ckpt] / floor_shared,
             "torch": timing[torch_path] / floor_shared,
         }
+        results["eval_floor_cpu_ratio"] = {
+            "fused": cpu[ckpt] / floor_cpu,
+            "torch": cpu[torch_path] / floor_cpu,
+        }
+        results["load_average"] = {"before": load_before, "after": load_after}
         rounds = args.eval_rounds
         print(f"evaluation of {args.eval_episodes} episodes, {args.workers} workers, best of {rounds}:")
+        print(f"  {'':<50}{'wall s':>12}{'CPU s':>10}")
         for name, seconds in timing.items():
-            print(f"  {name:<50}{seconds:>12.2f} s")
-        print(f"  {'the actors matrix products alone (a floor)':<50}{floor:>12.2f} s")
+            print(f"  {name:<50}{seconds:>12.2f}{cpu[name]:>10.2f}")
+        print(f"  {'the actors matrix products alone (a floor)':<50}{floor:>12.2f}{floor_cpu:>10.2f}")
         label = f"the same, timed in {args.workers} processes at once"
-        print(f"  {label:<50}{floor_shared:>12.2f} s")
+        print(f"  {label:<50}{floor_shared:>12.2f}")
         print(f"  {'ratio checkpoint / HC (2 Phase)':<50}{results['eval_ratio']:>12.2f}")
         print(f"  {'ratio products alone / HC (2 Phase)':<50}{floor / timing['hc-2phase']:>12.2f}")
         for mode, ratio in results["eval_floor_ratio"].items():
             shared = results["eval_floor_workers_ratio"][mode]
+            in_cpu = results["eval_floor_cpu_ratio"][mode]
             print(
                 f"  {f'ratio checkpoint (inference={mode}) / floor':<50}{ratio:>12.2f}   ({shared:.2f} to the"
             )
-            print(f"  {'':<50}{'':>12}    floor timed in {args.workers} processes at once)")
+            tail = f"floor timed in {args.workers} processes at once; {in_cpu:.2f} in CPU time)"
+            print(f"  {'':<50}{'':>12}    {tail}")
+        before = ", ".join(f"{x:.2f}" for x in load_before)
+        after = ", ".join(f"{x:.2f}" for x in load_after)
+        print(f"  load average (1, 5, 15 min) before {before}, after {after}")
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
     return results

@@ -167,6 +167,68 @@ def _progress(args: argparse.Namespace) -> bool:
     return not args.no_progress and sys.stderr.isatty()
 
 
+#: ``--device``'s help, shared by every command that plays checkpoints.
+_DEVICE_HELP = (
+    "where R-MADDPG checkpoints run: cpu (the default: the fused inference) or cuda, cuda:N (torch's "
+    "modules on that GPU); the same as the spec option PATH.zip:device=DEVICE, given to every checkpoint "
+    "spec without one. Heuristics and other learners' checkpoints ignore it (they run on the CPU)"
+)
+
+
+def _add_device_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--device", default=None, metavar="DEVICE", help=_DEVICE_HELP)
+
+
+def _looks_like_checkpoint(spec: str) -> bool:
+    return spec.endswith(".zip") or ".zip:" in spec
+
+
+def with_device(specs: Sequence[str], device: str | None) -> list[str]:
+    """The policy specs with ``--device`` applied: every R-MADDPG checkpoint spec without a ``device``
+    option gets ``device=DEVICE`` (``PATH.zip:device=cuda``, read by
+    :func:`agents.loading.load_batched_policy`: the flag is that option, not a second path), after the
+    device is checked (:func:`agents.loading.resolve_device`: one line where torch sees no GPU). ``cpu``
+    adds nothing (a bare spec runs on the CPU: the same results, the same saved-evaluation keys). Other
+    specs are returned as they are: heuristics, and other learners' checkpoints, which run on the CPU.
+
+    :param specs: policy specs. :param device: the flag's value (None: not given).
+    :raises ValueError: (one line) an unknown device, CUDA where torch has none, a spec whose own
+        ``device`` option differs from the flag, or checkpoints without the learners' extra.
+    """
+    specs = list(specs)
+    if device is None or not any(_looks_like_checkpoint(s) for s in specs):
+        return specs
+    try:
+        from agents.loading import (
+            RMADDPG_POLICY_MODULE,
+            checkpoint_policy_module,
+            resolve_device,
+            split_checkpoint_spec,
+        )
+    except ImportError as exc:
+        raise ValueError(f"--device needs the learners: {exc} (install them: {RL_EXTRA_HINT})") from None
+    chosen = resolve_device(device)
+    out = []
+    for spec in specs:
+        if not _looks_like_checkpoint(spec):
+            out.append(spec)
+            continue
+        path, options = split_checkpoint_spec(spec)
+        if checkpoint_policy_module(path) not in (None, RMADDPG_POLICY_MODULE):
+            out.append(spec)  # another learner's checkpoint: its loader takes no device
+            continue
+        given = options.get("device")
+        if given is not None:
+            if resolve_device(given) != chosen:
+                raise ValueError(f"{spec} names device {given!r}, and --device says {device!r}")
+            out.append(spec)
+        elif chosen.type == "cpu":
+            out.append(spec)
+        else:
+            out.append(f"{spec}{',' if options else ':'}device={device}")
+    return out
+
+
 def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     """The ``effcomm`` parser; ``with_train=False`` skips importing the training stack (torch)."""
     parser = _Parser(prog="effcomm", description="Effective communications: guide–scout MA-POMDP toolkit.")
@@ -191,6 +253,7 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     p.add_argument(
         "--chunk-size", type=_positive_int, default=65536, help="episodes per chunk (whole blocks of 4096)"
     )
+    _add_device_argument(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("curves", help="Fig. 1 (P_fail vs SNR) and Fig. 2 (P_fail vs steps_max): PNG + CSV")
@@ -241,11 +304,18 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
         "--steps", type=_positive_int, nargs="+", default=[40, 45, 50, 55], help="Fig. 2 steps_max"
     )
     p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
+    p.add_argument(
+        "--device",
+        default=None,
+        metavar="DEVICE",
+        help=_DEVICE_HELP + "; with --zoo only cpu (the index's checkpoints are not given the flag)",
+    )
     p.add_argument("--no-progress", action="store_true")
 
     p = sub.add_parser("rollout", help="draw one episode as a PNG")
     p.add_argument("--policy", required=True)
     add_config_arguments(p)
+    _add_device_argument(p)
     p.add_argument("--seed", type=_nonneg_int, default=0)
     p.add_argument("--episode", type=_nonneg_int, default=0, help="episode index within the seed")
     p.add_argument(
@@ -262,6 +332,7 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_nonneg_int, default=0, help="seed (default 0)")
     p.add_argument("--max-points", type=_positive_int, default=6000, help="messages drawn per panel at most")
     p.add_argument("--out", default="results/constellations.png", help="output PNG")
+    _add_device_argument(p)
 
     _add_sweep_parser(sub)
 
@@ -319,6 +390,7 @@ def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument(
         "--fresh", action="store_true", help="evaluate every point again (default: reuse FILE.points/)"
     )
+    _add_device_argument(e)
     _add_backend_arguments(e, "local: worker processes per point (default 1); ray: CPUs of a local instance")
 
     t = grid.add_parser("train", help="one effcomm train run per (snr_db, steps_max, seed); resumable")
@@ -346,8 +418,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     config = config_from_args(args)
     episodes, rule = stopping_from_args(args)
+    (policy,) = with_device([args.policy], args.device)
     result = failure_probability(
-        args.policy,
+        policy,
         config,
         episodes,
         args.seed,
@@ -389,13 +462,16 @@ def _cmd_curves(args: argparse.Namespace) -> int:
 
     episodes, rule = stopping_from_args(args)
     caps = _caps(args)
+    if args.zoo is not None and args.device not in (None, "cpu"):
+        raise ValueError(f"--device {args.device} reaches the --policies specs only, not a --zoo index's")
+    policies = with_device(args.policies, args.device)
 
     def log(point: CurvePoint) -> None:
         print(json.dumps(point.to_dict()), flush=True)  # one line per evaluation, learned ones too
 
     paths = make_curves(
         args.out,
-        args.policies,
+        policies,
         episodes,
         args.seed,
         stopping=rule,
@@ -426,7 +502,8 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     from effcomm.rollout import rollout
 
     out = args.out if args.out is not None or args.gif is not None else "results/rollout.png"
-    trace = rollout(args.policy, config_from_args(args), args.seed, args.episode, out, gif=args.gif)
+    (policy,) = with_device([args.policy], args.device)
+    trace = rollout(policy, config_from_args(args), args.seed, args.episode, out, gif=args.gif)
     print(json.dumps({"png": out, "gif": args.gif, "arrived": trace.arrived, "steps": trace.steps}))
     return 0
 
@@ -435,10 +512,11 @@ def _cmd_constellations(args: argparse.Namespace) -> int:
     from effcomm.constellations import constellations
 
     config = config_from_args(args)
+    (policy,) = with_device([args.policy], args.device)
     messages = constellations(
-        args.policy, config, args.out, episodes=args.episodes, seed=args.seed, max_points=args.max_points
+        policy, config, args.out, episodes=args.episodes, seed=args.seed, max_points=args.max_points
     )
-    summary = {"png": args.out, "policy": args.policy, "snr_db": config.snr_db, "episodes": args.episodes}
+    summary = {"png": args.out, "policy": policy, "snr_db": config.snr_db, "episodes": args.episodes}
     print(json.dumps({**summary, "seed": args.seed, **messages.summary()}))
     return 0
 
@@ -453,7 +531,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         from effcomm.evaluation import check_counts
 
         points = sweep.eval_points(
-            args.policies, args.snr_db, args.steps_max, config_from_args(args, skip=("snr_db", "steps_max"))
+            with_device(args.policies, args.device),
+            args.snr_db,
+            args.steps_max,
+            config_from_args(args, skip=("snr_db", "steps_max")),
         )
         episodes, rule = stopping_from_args(args)
         caps = _caps(args)

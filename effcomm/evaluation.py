@@ -50,7 +50,9 @@ from effcomm.stopping import BlockRun, StoppingRule, sequential_interval
 #: The evaluator's version, kept in every saved evaluation record (with the checkpoint's SHA-256) so that a
 #: cached result is reused only while it still holds: raise it with any change to the evaluator, the game
 #: or the policy loaders that can change what an evaluation of the same file on the same episodes returns.
-EVALUATION_VERSION = 1
+#: 2: a checkpoint's default (fused) inference computes tanh and σ by a rational function, and calls of
+#: fewer than four rows padded (docs/results/speed-learners.md).
+EVALUATION_VERSION = 2
 DEFAULT_EPISODES = 1_000_000
 DEFAULT_CHUNK = 65536
 

@@ -23,8 +23,11 @@ from effcomm.policies import BatchedPolicy
 
 __all__ = ["DROP_FRACTION", "StepHook", "run_episodes"]
 
-#: Finished episodes are dropped from the working arrays once they are this fraction of the rows.
-DROP_FRACTION = 0.2
+#: Finished episodes are dropped from the working arrays once they are this fraction of the rows: small,
+#: since a learned policy's rows cost far more than copying the arrays (at 0.2 about 4.6 % of a
+#: checkpoint's actor rows were episodes already ended, at 0.02 about 0.2 %; the heuristics play no
+#: slower, docs/results/speed-learners.md). Which rows are dropped when changes no episode.
+DROP_FRACTION = 0.02
 
 #: ``on_step(game, policy, m, a)``: called after each move with the game, the policy, the guide's
 #: messages and the scout's actions of that step, before finished episodes are dropped.

@@ -1,14 +1,16 @@
 """The fused inference of the R-MADDPG actors (agents.rmaddpg.inference) against torch's modules.
 
-Tolerances: features bit for bit; σ and tanh within 3 ulp of the float64 values; one network step within
-2·10⁻⁶ of torch's (outputs and memories of size ~1, after four float32 products); over whole episodes the
-two paths play the same game up to last-bit differences, so their failure counts and mean lengths agree
-within the sampling noise of the episodes that end differently (bounds below).
+Tolerances: features and products bit for bit; tanh within 6 ulp of float64 and σ within 3.5·2⁻²⁴ (the
+largest errors over every float32, measured in docs/results/speed-learners.md; sampled here); one network
+step within 2·10⁻⁶ of torch's (outputs and memories of size ~1, after four float32 products); over whole
+episodes the two paths play the same game up to last-bit differences, so their failure counts and mean
+lengths agree within the sampling noise of the episodes that end differently (bounds below).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -23,9 +25,13 @@ from agents.loading import (
     split_checkpoint_spec,
 )
 from agents.rmaddpg.inference import (
+    MIN_ROWS,
     FusedActor,
+    blas_sgemm,
     gru_pointwise,
     guide_features,
+    matmul,
+    pointwise_errors,
     scout_features,
     sigmoid32,
     tanh32,
@@ -41,31 +47,81 @@ SNR_MODEL = ROOT / "runs/zoo/rmaddpg/GuideScoutSNR-v0_1/final_model.zip"
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
+TANH_ULP = 6.0  # the largest error over every float32: 5.72 (docs/results/speed-learners.md)
+SIGMOID_ABS = 3.5  # in units of 2⁻²⁴, likewise: 3.28
+
 
 @njit(cache=False)
 def _apply(x: np.ndarray, out: np.ndarray, which: int) -> None:
     for i in range(x.shape[0]):
-        out[i] = sigmoid32(x[i]) if which == 0 else tanh32(x[i])
+        if which == 0:
+            out[i] = sigmoid32(x[i])
+        elif which == 1:
+            out[i] = tanh32(x[i])
+        else:  # σ written as ½ + ½·tanh(x/2)
+            out[i] = np.float32(0.5) + np.float32(0.5) * tanh32(np.float32(0.5) * x[i])
 
 
-@pytest.mark.parametrize("which", [0, 1])
-def test_sigmoid_and_tanh_are_within_three_ulp(which: int) -> None:
+def test_tanh_and_sigmoid_accuracy_on_a_lattice_of_every_float32() -> None:
+    """Every 997th float32 of ±[10⁻³⁰, 40) (about 1.1 million of either sign)."""
+    errors = pointwise_errors(stride=997)
+    assert errors["tanh_ulp"] <= TANH_ULP
+    assert errors["sigmoid_abs"] <= SIGMOID_ABS
+    assert errors["sigmoid_ulp"] <= SIGMOID_ABS  # where σ ≥ ½ its ulp is 2⁻²⁴
+    assert errors["tanh_ulp"] > 0.5  # it measured something (a rounded rational is not exact)
+
+
+def test_tanh_and_sigmoid_on_random_arguments_and_at_the_ends() -> None:
     rng = np.random.default_rng(0)
     x = np.concatenate(
         [rng.normal(0, 4, 200_000), rng.uniform(-1e-4, 1e-4, 10_000), [0.0, 9.0, -9.0, 100.0, -100.0]]
-    )
-    x = x.astype(np.float32)
-    out = np.empty_like(x)
-    _apply(x, out, which)
+    ).astype(np.float32)
     x64 = x.astype(np.float64)
-    ref = 1.0 / (1.0 + np.exp(-x64)) if which == 0 else np.tanh(x64)
+    out = np.empty_like(x)
+    _apply(x, out, 1)
+    ref = np.tanh(x64)
     ulp = np.spacing(np.abs(ref).astype(np.float32)).astype(np.float64)
-    assert np.abs(out - ref).max() <= 3 * ulp.max()  # absolute, then relative:
-    assert (np.abs(out - ref) / ulp)[np.abs(ref) > 1e-30].max() <= 3.0
-    if which == 1:
-        assert out[-2] == 1.0 and out[-1] == -1.0 and out[-5] == 0.0
-    else:
-        assert out[-2] == 1.0 and 0 < out[-1] < 2e-38 and out[-5] == 0.5  # clamped at ±87
+    assert (np.abs(out - ref) / ulp)[np.abs(ref) > 1e-30].max() <= TANH_ULP
+    assert out[-2] == 1.0 and out[-1] == -1.0 and out[-5] == 0.0 and out[-4] == 1.0 and out[-3] == -1.0
+    assert np.array_equal(out, -_negated(x, 1))  # odd, bit for bit
+    _apply(x, out, 0)
+    ref = 1.0 / (1.0 + np.exp(-x64))
+    assert np.abs(out - ref).max() <= SIGMOID_ABS * 2.0**-24
+    assert out[-2] == 1.0 and out[-1] == 0.0 and out[-5] == 0.5  # saturated beyond ±18.2
+    assert np.all((out >= 0) & (out <= 1))
+
+
+def _negated(x: np.ndarray, which: int) -> np.ndarray:
+    out = np.empty_like(x)
+    _apply(-x, out, which)
+    return out
+
+
+def test_sigmoid_is_half_plus_half_tanh_of_half_bit_for_bit() -> None:
+    """The scaled coefficients round exactly as ½ + ½·tanh(x/2) does: the same bits."""
+    rng = np.random.default_rng(3)
+    bits = rng.integers(0, 0x7F800000, 400_000, dtype=np.int64).astype(np.int32)  # finite positive floats
+    x = np.concatenate([bits.view(np.float32), -bits.view(np.float32), rng.normal(0, 10, 100_000)])
+    x = x.astype(np.float32)
+    a, b = np.empty_like(x), np.empty_like(x)
+    _apply(x, a, 0)
+    _apply(x, b, 2)
+    assert np.array_equal(a, b)
+
+
+def test_the_blas_products_are_torchs_bit_for_bit() -> None:
+    fn = blas_sgemm()
+    if fn is None:
+        pytest.skip("torch's library exports no usable sgemm_ here (FusedActor uses torch.mm)")
+    rng = np.random.default_rng(4)
+    for depth, width in ((8, 64), (5, 64), (64, 64), (64, 192), (64, 2), (9, 64)):
+        w = rng.standard_normal((width, depth)).astype(np.float32)
+        for rows in (1, 2, 3, 4, 5, 17, 256, 1000):
+            a = rng.standard_normal((rows, depth)).astype(np.float32)
+            c = np.full((rows, width), np.nan, dtype=np.float32)
+            matmul(fn, a, w, c)
+            expected = torch.mm(torch.from_numpy(a), torch.from_numpy(w).t()).numpy()
+            assert np.array_equal(c, expected), (depth, width, rows)
 
 
 def _policy(path: Path = ZOO_MODEL):  # noqa: ANN202 - an RMADDPGPolicy
@@ -110,10 +166,10 @@ def test_gru_pointwise_matches_torchs_gru_cell() -> None:
     x, h = torch.randn(300, 64), torch.randn(300, 64).clamp(-1, 1)
     with torch.no_grad():
         expected = cell(x, h).numpy()
-        gi = torch.addmm(cell.bias_ih, x, cell.weight_ih.t()).numpy()
-        gh = torch.addmm(cell.bias_hh, h, cell.weight_hh.t()).numpy()
+        gi = torch.mm(x, cell.weight_ih.t()).numpy()
+        gh = torch.mm(h, cell.weight_hh.t()).numpy()
     mine = h.numpy().copy()
-    gru_pointwise(gi, gh, mine)
+    gru_pointwise(gi, gh, cell.bias_ih.detach().numpy(), cell.bias_hh.detach().numpy(), mine)
     assert np.abs(mine - expected).max() < 2e-6
     assert not np.array_equal(mine, h.numpy())  # it did update the memory in place
 
@@ -135,7 +191,52 @@ def test_a_fused_step_matches_the_module(which: str) -> None:
     assert np.abs(np.tanh(head) - out.numpy()).max() < 2e-6
 
 
-def _outcomes(policy: object, config: GuideScoutConfig, episodes: int, seed: int):  # noqa: ANN202
+def _step(actor: FusedActor, x: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    actor.inputs(x.shape[0])[:] = x
+    h = h.copy()
+    head = actor.step(x.shape[0], h).copy()
+    return head, h
+
+
+@pytest.mark.parametrize("which", ["guide_net", "scout_net"])
+def test_a_rows_step_does_not_depend_on_its_call(which: str) -> None:
+    """Bit for bit: any number of rows (fewer than MIN_ROWS are padded), any sub-blocks, the BLAS call or
+    torch.mm, one or two torch threads (MKL alone would split calls of 5 to 11 rows between its threads),
+    the rows alone or inside a larger call."""
+    net = getattr(_policy(), which)
+    rng = np.random.default_rng(5)
+    x = rng.uniform(-1, 1, (700, net.mlp[0].in_features)).astype(np.float32)
+    h = rng.uniform(-1, 1, (700, 64)).astype(np.float32)
+    head, mem = _step(FusedActor(net), x, h)
+    for kwargs in ({"sub_rows": MIN_ROWS}, {"sub_rows": 100}, {"sub_rows": 4096}, {"blas": False}):
+        other = _step(FusedActor(net, **kwargs), x, h)
+        assert np.array_equal(other[0], head) and np.array_equal(other[1], mem), kwargs
+    for threads in (1, 2):
+        torch.set_num_threads(threads)  # the fixture restores the count
+        for blas in (True, False):
+            actor = FusedActor(net, capacity=8, blas=blas)
+            for a, b in (
+                (0, 1),
+                (5, 7),
+                (10, 13),
+                (20, 24),
+                (30, 35),
+                (40, 47),
+                (50, 61),
+                (100, 357),
+                (699, 700),
+            ):
+                part = _step(actor, x[a:b], h[a:b])
+                assert np.array_equal(part[0], head[a:b]) and np.array_equal(part[1], mem[a:b]), (
+                    threads,
+                    a,
+                    b,
+                )
+    with pytest.raises(ValueError, match="sub_rows"):
+        FusedActor(net, sub_rows=MIN_ROWS - 1)
+
+
+def _outcomes(policy: Any, config: GuideScoutConfig, episodes: int, seed: int):  # noqa: ANN202
     return failure_probability(policy, config, episodes, seed, return_outcomes=True)
 
 

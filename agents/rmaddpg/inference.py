@@ -1,33 +1,52 @@
-"""Fused inference of the R-MADDPG actors for evaluation: the GRU's pointwise part compiled, no per-step
-allocation of the large arrays.
+"""Fused inference of the R-MADDPG actors for evaluation: one compiled call an actor step, no per-step
+allocation, the GRU's pointwise part in one pass.
 
 An actor step (:class:`~agents.rmaddpg.policies.RecurrentNet`) is ``Linear → LReLU → Linear → LReLU →
-GRUCell → Linear → tanh``. Evaluated through torch's modules, the GRU cell's pointwise part (two sums, two
-sigmoids, a product, a tanh and the memory update, each a pass over the rows with a fresh array) costs
-about as long as all the actor's matrix products together (``docs/results/speed-learners.md``).
-:class:`FusedActor` runs the same network with
+GRUCell → Linear → tanh``. Through torch's modules every product, bias, activation and each of the GRU
+cell's pointwise operations is a call from Python and a pass over the rows with a fresh array; together
+they cost about as long as the matrix products (``docs/results/speed-learners.md``). :class:`FusedActor`
+runs the whole step in one compiled call (:func:`actor_forward`), over sub-blocks of rows small enough for
+the core's cache:
 
-* the matrix products as torch's (``torch.addmm`` into buffers allocated once per number of rows, the
-  calls ``nn.Linear`` and ``nn.GRUCell`` make), the leaky ReLUs in place;
-* the GRU's pointwise part as one compiled pass a row (:func:`gru_pointwise`), writing the new memory over
-  the old one;
+* the matrix products by the same BLAS routine torch's ``nn.Linear`` and ``nn.GRUCell`` reach,
+  ``sgemm_`` of torch's own library (MKL on x86-64), called from the compiled code with the arguments
+  that reproduce ``torch.mm`` bit for bit (checked on a probe once a process, :func:`blas_sgemm`; where
+  the routine is missing or disagrees, ``torch.mm`` is called instead, block by block, with the same
+  results);
+* each bias added and each leaky ReLU applied in one pass over its layer's output (``addmm``'s bias is
+  added after the product, so the sum is the same float32 as torch's);
+* the GRU's pointwise part (biases, two sigmoids, a product, a tanh, the memory update) one pass a row
+  (:func:`gru_pointwise`), writing the new memory over the old one;
 * the observation features (:func:`guide_features`, :func:`scout_features`, bit for bit those of
   :meth:`~agents.rmaddpg.policies.RMADDPGPolicy.state_features` and ``scout_features``) and the head's
   tanh and mapping into the unit disk (:func:`guide_head`, :func:`scout_head`) compiled too, reading and
   writing the game's float64 arrays directly.
 
-σ and tanh (:func:`sigmoid32`, :func:`tanh32`) are float32 sequences of IEEE additions, multiplications,
-one division and a bit-level 2ⁿ (:func:`expm1_parts`: Cody–Waite reduction, a degree-5 polynomial), within
-3 ulp of the exact values. The kernels are compiled without fast-math: no reassociation, no contraction
-into fused multiply-adds, no library calls, so the pointwise results are the same bits on any x86-64 CPU
-whatever its vector width. They differ from torch's own sigmoid and tanh in the last bits, so some
-episodes end a step earlier or later; the change is measured in ``docs/results/speed-learners.md``. The
-matrix products are MKL's, as in torch's modules, and their kernels depend on the CPU (``MKL_CBWR`` fixes
-them; the results log gives the spread).
+A row's products do not depend on the other rows of its call when the call has at least
+:data:`MIN_ROWS` rows and MKL runs it on one thread (MKL takes other kernels for one to three rows, and
+with several threads it splits calls of 5 to 11 rows into such pieces): sub-blocks never have fewer, a
+call with fewer rows is computed on rows padded to that many, and the step sets MKL's threads to one for
+its calling thread (``MKL_Set_Num_Threads_Local``, restored after), so an episode plays alike whatever the
+blocks, chunks, number of running episodes around it or torch threads.
+
+tanh (:func:`tanh32`) is a rational function ``x·P(t)/Q(t)`` of ``t = min(x², 9.1²)``, P and Q of degree 4
+(the coefficients below, fitted here), evaluated by Estrin's scheme and clamped to ±1: 23 IEEE float32
+operations, one division, no exponential; σ (:func:`sigmoid32`) is ``½ + ½·tanh(x/2)``, computed with the
+coefficients scaled by powers of two (the same bits, two operations fewer). The kernels are compiled
+without fast-math (no reassociation, no contraction into fused multiply-adds, no library calls), so the
+pointwise results are the same bits on any x86-64 CPU whatever its vector width. tanh is within 6 ulp of
+the exact value and σ within 3.5·2⁻²⁴ (:func:`pointwise_errors`, over every float32 in
+``docs/results/speed-learners.md``, sampled in ``tests/test_inference.py``), where torch's are within 1
+and 2 ulp: single steps agree with torch's modules to about 10⁻⁶, and some episodes end a step earlier or
+later (measured in the results log). The matrix products are torch's, and their kernels depend on the CPU
+(``MKL_CBWR`` fixes them; the results log gives the spread).
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -41,97 +60,356 @@ if TYPE_CHECKING:
     from agents.rmaddpg.policies import RecurrentNet
 
 __all__ = [
+    "MIN_ROWS",
+    "SIGMOID_CLAMP",
+    "SUB_ROWS",
+    "TANH_CLAMP",
     "FusedActor",
-    "expm1_parts",
+    "actor_forward",
+    "blas_sgemm",
     "gru_pointwise",
     "guide_features",
     "guide_head",
+    "matmul",
+    "pointwise_errors",
     "scout_features",
     "scout_head",
     "sigmoid32",
     "tanh32",
 ]
 
-# (e^r − 1)/r ≈ P(r) on |r| ≤ ln 2 / 2, P of degree 5: a least-squares Chebyshev fit at 200 Chebyshev
-# nodes, in monomial form, rounded to float32 (the literals are those float32 values: nothing is computed
-# at import, so every machine uses the same bits). Relative error of 1 + r·P(r) in float32: below 5·10⁻⁸.
+#: Rows a product call needs at least for its rows' results not to depend on the call (MKL computes one
+#: to three rows by other kernels; measured with the products of the zoo's actors).
+MIN_ROWS = 4
+#: Rows per sub-block of :func:`actor_forward`: its hidden layers, gates and memories (about 0.4 MB at
+#: 256 rows and a GRU of 64) stay in a core's L2 cache between the products and the pointwise passes.
+SUB_ROWS = 256
+
+# tanh(y) ≈ y·P(y²)/Q(y²) on |y| ≤ 9.1: P, Q of degree 4, Q(0) = 1, fitted for the least largest relative
+# error (Lawson's iteratively reweighted least squares on the linearised problem, 4000 Chebyshev nodes and
+# 200 near 0), rounded to float32. The literals are those float32 values (and σ's coefficients below
+# their exact scalings), so every machine uses the same bits. Relative error of the exact rational:
+# 2.3·10⁻⁸. Rounded, it overshoots 1 by an ulp here and there above 8, and reaches 1 by 9.1: the result
+# is clamped to ±1.
 _P0 = np.float32(1.0)
-_P1 = np.float32(0.5)
-_P2 = np.float32(0.16666504740715027)
-_P3 = np.float32(0.04166635125875473)
-_P4 = np.float32(0.008369150571525097)
-_P5 = np.float32(0.0013941110810264945)
-_LOG2E = np.float32(1.4426950408889634)
-# ln 2 in two parts (Cody and Waite): n·_LN2_HI is exact for |n| < 2⁸, _LN2_LO the rest.
-_LN2_HI = np.float32(0.693359375)
-_LN2_LO = np.float32(-0.00021219444170128554)  # ln 2 − 0.693359375, rounded to float32
-#: |argument| bound of the exponentials (e^88 < the largest float32).
-EXP_CLAMP = np.float32(87.0)
-
-
-@intrinsic
-def _float32_from_bits(typingctx: Any, bits: Any) -> Any:
-    """The float32 whose IEEE bits are the int32 ``bits`` (an LLVM bitcast, vectorised)."""
-    sig = types.float32(types.int32)
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return builder.bitcast(args[0], ir.FloatType())
-
-    return sig, codegen
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def expm1_parts(y: np.float32) -> tuple[np.float32, np.float32]:
-    """``e^y = s·(1 + q)`` with ``s = 2ⁿ`` and ``q = e^r − 1`` (``r = y − n·ln 2``, ``|r| ≤ ln 2 / 2``), in
-    float32 by a fixed sequence of IEEE operations: ``y`` clamped to ±87, ``n = rint(y·log₂e)``, ``r`` by
-    Cody and Waite, ``q = r·P(r)`` (Horner, P of degree 5), ``s`` from its exponent bits."""
-    y = min(max(y, -EXP_CLAMP), EXP_CLAMP)
-    n = np.rint(y * _LOG2E)
-    r = (y - n * _LN2_HI) - n * _LN2_LO
-    p = _P5
-    p = p * r + _P4
-    p = p * r + _P3
-    p = p * r + _P2
-    p = p * r + _P1
-    p = p * r + _P0
-    s = _float32_from_bits((np.int32(n) + np.int32(127)) << 23)  # type: ignore[call-arg,var-annotated]  # numba intrinsic
-    return s, p * r
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def sigmoid32(x: np.float32) -> np.float32:
-    """σ(x) = 1 / (1 + e^(−x)) in float32 (a few ulp; see :func:`expm1_parts`)."""
-    s, q = expm1_parts(-x)
-    one = np.float32(1.0)
-    return one / (one + s * (one + q))
+_P1 = np.float32(0.13374461233615875)
+_P2 = np.float32(0.003487794427201152)
+_P3 = np.float32(2.0480918465182185e-05)
+_P4 = np.float32(1.3177169577716086e-08)
+_Q0 = np.float32(1.0)
+_Q1 = np.float32(0.46707776188850403)
+_Q2 = np.float32(0.02584732510149479)
+_Q3 = np.float32(0.0003272893081884831)
+_Q4 = np.float32(7.703897608735133e-07)
+#: |argument| bound of :func:`tanh32` (beyond 9.02 tanh rounds to ±1 in float32, and the rational
+#: rounds to at least 1 at 9.1).
+TANH_CLAMP = np.float32(9.1)
+_HALF = np.float32(0.5)
+# σ(x) = ½ + ½·tanh(x/2) = ½ + x·P(x²/4)/(4·Q(x²/4)), |x| ≤ 18.2: the same rational with its
+# coefficients scaled by powers of two (c_k/4^(k+1) for P, c_k/4^k for Q), exact in float32, so every
+# rounding is that of ½ + ½·tanh32(x/2) scaled by a power of two: the same bits, two multiplications
+# fewer and a shorter dependency chain (tested on sampled floats in tests/test_inference.py). Divisions of
+# float32 by powers of two, hence exact: the same bits on every machine.
+_S0, _S1, _S2, _S3, _S4 = (c / np.float32(4.0 ** (k + 1)) for k, c in enumerate((_P0, _P1, _P2, _P3, _P4)))
+_R0, _R1, _R2, _R3, _R4 = (c / np.float32(4.0**k) for k, c in enumerate((_Q0, _Q1, _Q2, _Q3, _Q4)))
+#: |argument| bound of :func:`sigmoid32` (2 × :data:`TANH_CLAMP`).
+SIGMOID_CLAMP = TANH_CLAMP * np.float32(2.0)
+# The clamps act on x²: fl(x·x) ≤ fl(c·c) exactly when |x| ≤ c, so within the bound every operation is
+# that of clamping x, one operation fewer.
+_TANH_CLAMP2 = TANH_CLAMP * TANH_CLAMP
+_SIGMOID_CLAMP2 = SIGMOID_CLAMP * SIGMOID_CLAMP
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def tanh32(x: np.float32) -> np.float32:
-    """tanh(x) = (e^(2x) − 1) / (e^(2x) + 1) in float32, ``e^(2x) − 1 = s·q + (s − 1)`` (no cancellation
-    near 0: within 3 ulp everywhere; see :func:`expm1_parts`)."""
-    s, q = expm1_parts(np.float32(2.0) * x)
-    em1 = s * q + (s - np.float32(1.0))
-    return em1 / (em1 + np.float32(2.0))
+    """tanh(x) in float32: ``t = min(x², 9.1²)``, ``clamp(x·P(t)/Q(t), ±1)`` with P and Q by Estrin's scheme
+    (``(c₀ + c₁t) + t²((c₂ + c₃t) + c₄t²)``): a fixed sequence of IEEE operations, within 6 ulp, odd,
+    exactly ±1 beyond ±9.1 (there ``x·P/Q`` is ``x/9.1`` times the rational's value at 9.1, at least 1)."""
+    one = np.float32(1.0)
+    t = min(x * x, _TANH_CLAMP2)
+    t2 = t * t
+    p = (_P0 + _P1 * t) + t2 * ((_P2 + _P3 * t) + _P4 * t2)
+    q = (_Q0 + _Q1 * t) + t2 * ((_Q2 + _Q3 * t) + _Q4 * t2)
+    return min(max(x * p / q, -one), one)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def sigmoid32(x: np.float32) -> np.float32:
+    """σ(x) = ½ + ½·tanh(x/2) in float32, bit for bit ``0.5 + 0.5 * tanh32(0.5 * x)`` (:func:`tanh32` with
+    its coefficients scaled by powers of two; clamping to [0, 1] after the sum rounds as clamping tanh to
+    ±1 before it): within 3.5·2⁻²⁴ absolute, so 3.5 ulp where σ ≥ ½; exactly 0 and 1 beyond ±18.2."""
+    t = min(x * x, _SIGMOID_CLAMP2)
+    t2 = t * t
+    p = (_S0 + _S1 * t) + t2 * ((_S2 + _S3 * t) + _S4 * t2)
+    q = (_R0 + _R1 * t) + t2 * ((_R2 + _R3 * t) + _R4 * t2)
+    return min(max(_HALF + x * p / q, np.float32(0.0)), np.float32(1.0))
 
 
 @njit(cache=True, error_model="numpy")
-def gru_pointwise(gi: np.ndarray, gh: np.ndarray, h: np.ndarray) -> None:
-    """The GRU cell's pointwise part, one pass a row: ``h`` is overwritten by the new memory (torch's gate
-    order r, z, n) ``r = σ(gi_r + gh_r)``, ``z = σ(gi_z + gh_z)``, ``n = tanh(gi_n + r·gh_n)``,
-    ``h' = (h − n)·z + n``, in float32 as torch's ``gru_cell`` (σ and tanh by :func:`sigmoid32`,
-    :func:`tanh32`).
+def _errors(lo: int, hi: int, stride: int) -> tuple[float, float, float]:
+    """:func:`pointwise_errors` over the float32 bit patterns ``lo, lo + stride, … < hi`` (positive floats)
+    and their negatives."""
+    one = np.ones(1, dtype=np.int32)
+    bits = one.view(np.float32)
+    tanh_ulp = sig_ulp = sig_abs = 0.0
+    for b in range(lo, hi, stride):
+        one[0] = b
+        for x in (bits[0], -bits[0]):
+            x64 = np.float64(x)
+            ref = np.tanh(x64)
+            err = abs(np.float64(tanh32(x)) - ref)
+            tanh_ulp = max(tanh_ulp, err / np.float64(np.spacing(np.float32(abs(ref)))))
+            ref = 1.0 / (1.0 + np.exp(-x64))
+            err = abs(np.float64(sigmoid32(x)) - ref)
+            sig_abs = max(sig_abs, err * 2.0**24)
+            if ref >= 0.5:
+                sig_ulp = max(sig_ulp, err / np.float64(np.spacing(np.float32(ref))))
+    return tanh_ulp, sig_ulp, sig_abs
 
-    :param gi: ``(n, 3H)`` float32, ``x·W_ihᵀ + b_ih``. :param gh: ``(n, 3H)`` float32, ``h·W_hhᵀ + b_hh``.
-    :param h: ``(n, H)`` float32 memory, updated in place.
+
+def pointwise_errors(stride: int = 1, lo: float = 1e-30, hi: float = 40.0) -> dict[str, float]:
+    """The largest errors of :func:`tanh32` and :func:`sigmoid32` against float64 over every ``stride``-th
+    float32 of ±[lo, hi) (``stride=1``: all of them; beyond 40 both are exactly saturated, below 10⁻³⁰
+    tanh(x) = x and σ(x) = ½ in float32): ``tanh_ulp`` (in ulp of the exact value), ``sigmoid_ulp`` (ulp,
+    where σ ≥ ½) and ``sigmoid_abs`` (absolute, in units of 2⁻²⁴, everywhere).
+
+    :param stride: step between the float32 bit patterns tried. :param lo: smallest |x|. :param hi: bound.
     """
-    n, width = h.shape
-    for i in range(n):  # 2-d indexing: no row views (no reference counting a row)
+    lo_bits = int(np.array([lo], dtype=np.float32).view(np.int32)[0])
+    hi_bits = int(np.array([hi], dtype=np.float32).view(np.int32)[0])
+    tanh_ulp, sig_ulp, sig_abs = _errors(lo_bits, hi_bits, int(stride))
+    return {"tanh_ulp": tanh_ulp, "sigmoid_ulp": sig_ulp, "sigmoid_abs": sig_abs}
+
+
+@intrinsic
+def _call_sgemm(
+    typingctx: Any,
+    fn: Any,
+    transa: Any,
+    transb: Any,
+    m: Any,
+    n: Any,
+    k: Any,
+    alpha: Any,
+    a: Any,
+    lda: Any,
+    b: Any,
+    ldb: Any,
+    beta: Any,
+    c: Any,
+    ldc: Any,
+) -> Any:
+    """Call the BLAS routine ``sgemm_`` at address ``fn`` with the 13 pointers given as integers (the
+    Fortran interface: every argument by reference)."""
+    sig = types.void(fn, transa, transb, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        ptr = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [ptr] * 13)
+        callee = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(callee, [builder.inttoptr(v, ptr) for v in args[1:]])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(cache=True, inline="always")
+def _scratch() -> np.ndarray:
+    """The by-reference arguments of ``sgemm_``: 40 bytes, ``'T'``, ``'N'``, six int32 (m, n, k, lda, ldb,
+    ldc from byte 8), α = 1 and β = 0 (float32, bytes 32 and 36)."""
+    raw = np.zeros(40, dtype=np.uint8)
+    raw[0] = 84  # 'T'
+    raw[1] = 78  # 'N'
+    raw.view(np.float32)[8] = 1.0
+    return raw
+
+
+@njit(cache=True, inline="always")
+def _mm(fn: int, raw: np.ndarray, a: np.ndarray, rows: int, w: np.ndarray, c: np.ndarray) -> None:
+    """``c[:rows] = a[:rows] @ wᵀ`` by ``sgemm_`` (``a`` ``(≥rows, K)``, ``w`` ``(N, K)``, ``c``
+    ``(≥rows, N)``, all C-contiguous float32): column-major ``cᵀ = w · aᵀ``, i.e. ``('T', 'N', N, rows, K,
+    1, w, K, a, K, 0, c, N)``, the call that reproduces ``torch.mm(a, w.t())``."""
+    dims = raw.view(np.int32)
+    width, depth = w.shape[0], w.shape[1]
+    dims[2] = width
+    dims[3] = rows
+    dims[4] = depth
+    dims[5] = depth
+    dims[6] = depth
+    dims[7] = width
+    p = raw.ctypes.data
+    _call_sgemm(  # type: ignore[call-arg]  # numba intrinsic
+        fn, p, p + 1, p + 8, p + 12, p + 16, p + 32, w.ctypes.data, p + 20, a.ctypes.data, p + 24, p + 36,
+        c.ctypes.data, p + 28,
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def matmul(fn: int, a: np.ndarray, w: np.ndarray, c: np.ndarray) -> None:
+    """``c = a @ wᵀ`` by the BLAS routine at ``fn`` (:func:`blas_sgemm`): ``a`` ``(n, K)``, ``w`` ``(N, K)``,
+    ``c`` ``(n, N)``, C-contiguous float32."""
+    _mm(fn, _scratch(), a, a.shape[0], w, c)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _bias_leaky_relu(y: np.ndarray, rows: int, b: np.ndarray, slope: np.float32) -> None:
+    """``y[:rows] ← LReLU(y + b)`` in place, in float32 as ``addmm`` then ``leaky_relu``
+    (``v > 0 ? v : v·s``)."""
+    for i in range(rows):
+        for j in range(y.shape[1]):
+            v = y[i, j] + b[j]
+            y[i, j] = v if v > 0 else v * slope
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _gru_rows(
+    gi: np.ndarray, gh: np.ndarray, b_ih: np.ndarray, b_hh: np.ndarray, h: np.ndarray, rows: int
+) -> None:
+    """:func:`gru_pointwise` on the first ``rows`` rows."""
+    width = h.shape[1]
+    for i in range(rows):  # 2-d indexing: no row views (no reference counting a row)
         for j in range(width):
-            r = sigmoid32(gh[i, j] + gi[i, j])
-            z = sigmoid32(gh[i, width + j] + gi[i, width + j])
-            c = tanh32(gi[i, 2 * width + j] + gh[i, 2 * width + j] * r)
+            r = sigmoid32((gh[i, j] + b_hh[j]) + (gi[i, j] + b_ih[j]))
+            k = width + j
+            z = sigmoid32((gh[i, k] + b_hh[k]) + (gi[i, k] + b_ih[k]))
+            k += width
+            c = tanh32((gi[i, k] + b_ih[k]) + (gh[i, k] + b_hh[k]) * r)
             h[i, j] = (h[i, j] - c) * z + c
+
+
+@njit(cache=True, error_model="numpy")
+def gru_pointwise(gi: np.ndarray, gh: np.ndarray, b_ih: np.ndarray, b_hh: np.ndarray, h: np.ndarray) -> None:
+    """The GRU cell's pointwise part, one pass a row: ``h`` is overwritten by the new memory (torch's gate
+    order r, z, n; ``i = x·W_ihᵀ + b_ih``, ``g = h·W_hhᵀ + b_hh``) ``r = σ(g_r + i_r)``, ``z = σ(g_z + i_z)``,
+    ``n = tanh(i_n + r·g_n)``, ``h' = (h − n)·z + n``, in float32 as torch's ``gru_cell`` (σ and tanh by
+    :func:`sigmoid32`, :func:`tanh32`).
+
+    :param gi: ``(n, 3H)`` float32, ``x·W_ihᵀ`` (the bias not yet added). :param gh: ``(n, 3H)`` float32,
+        ``h·W_hhᵀ``. :param b_ih: ``(3H,)``. :param b_hh: ``(3H,)``. :param h: ``(n, H)`` float32 memory,
+        updated in place.
+    """
+    _gru_rows(gi, gh, b_ih, b_hh, h, h.shape[0])
+
+
+@njit(cache=True, error_model="numpy")
+def _add_bias(o: np.ndarray, b: np.ndarray) -> None:
+    for i in range(o.shape[0]):
+        for j in range(o.shape[1]):
+            o[i, j] = o[i, j] + b[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _bias_leaky_relu_all(y: np.ndarray, b: np.ndarray, slope: np.float32) -> None:
+    _bias_leaky_relu(y, y.shape[0], b, slope)
+
+
+@njit(cache=True, error_model="numpy")
+def actor_forward(
+    fn: int,
+    x: np.ndarray,
+    h: np.ndarray,
+    weights: tuple[np.ndarray, ...],
+    biases: tuple[np.ndarray, ...],
+    slopes: np.ndarray,
+    w_ih: np.ndarray,
+    b_ih: np.ndarray,
+    w_hh: np.ndarray,
+    b_hh: np.ndarray,
+    w_out: np.ndarray,
+    b_out: np.ndarray,
+    hidden: tuple[np.ndarray, ...],
+    gi: np.ndarray,
+    gh: np.ndarray,
+    out: np.ndarray,
+    sub: int,
+) -> None:
+    """One actor step over the rows of ``x`` (at least :data:`MIN_ROWS`), ``sub`` rows at a time (a last
+    part of fewer than :data:`MIN_ROWS` rows joins the one before): ``Linear → LReLU`` blocks, the GRU's
+    two products and pointwise part (the memory ``h`` updated in place), the head's product and bias into
+    ``out``. Products by ``sgemm_`` at ``fn`` (:func:`blas_sgemm`).
+
+    :param x: ``(n, in)`` inputs. :param h: ``(n, H)`` memories. :param weights: the hidden layers'
+        ``(out, in)`` weights (as stored by ``nn.Linear``). :param biases: their biases. :param slopes: their
+        leaky ReLUs' negative slopes (float32). :param w_ih: ``(3H, in)``, likewise ``b_ih``, ``w_hh``,
+        ``b_hh`` (``nn.GRUCell``'s), ``w_out``, ``b_out`` (the head's). :param hidden: one buffer a hidden
+        layer, ``(sub + MIN_ROWS − 1, out)``. :param gi: ``(sub + MIN_ROWS − 1, 3H)`` buffer, likewise
+        ``gh``. :param out: ``(n, head)`` head outputs before the tanh. :param sub: rows per sub-block.
+    """
+    raw = _scratch()
+    rows = x.shape[0]
+    start = 0
+    while start < rows:
+        stop = min(start + sub, rows)
+        if rows - stop < MIN_ROWS:
+            stop = rows
+        n = stop - start
+        a = x[start:stop]
+        for layer in range(len(weights)):
+            y = hidden[layer]
+            _mm(fn, raw, a, n, weights[layer], y)
+            _bias_leaky_relu(y, n, biases[layer], slopes[layer])
+            a = y
+        hb = h[start:stop]
+        _mm(fn, raw, a, n, w_ih, gi)
+        _mm(fn, raw, hb, n, w_hh, gh)
+        _gru_rows(gi, gh, b_ih, b_hh, hb, n)
+        o = out[start:stop]
+        _mm(fn, raw, hb, n, w_out, o)
+        for i in range(n):
+            for j in range(o.shape[1]):
+                o[i, j] = o[i, j] + b_out[j]
+        start = stop
+
+
+def _torch_library() -> Path | None:
+    """torch's library holding its BLAS (``libtorch_cpu``), if found."""
+    folder = Path(torch.__file__).resolve().parent / "lib"
+    for name in ("libtorch_cpu.so", "libtorch_cpu.dylib", "torch_cpu.dll"):
+        if (folder / name).is_file():
+            return folder / name
+    return None
+
+
+@functools.cache
+def _mkl_local_threads() -> Any:
+    """MKL's ``MKL_Set_Num_Threads_Local`` in torch's library (sets the calling thread's MKL threads and
+    returns the previous setting, 0 meaning MKL's global one), or ``None`` (another BLAS)."""
+    path = _torch_library()
+    try:
+        fn = ctypes.CDLL(str(path)).MKL_Set_Num_Threads_Local if path is not None else None
+    except (OSError, AttributeError):
+        return None
+    if fn is not None:
+        fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
+    return fn
+
+
+@functools.cache
+def blas_sgemm() -> int | None:
+    """The address of ``sgemm_`` in torch's own library, the routine ``torch.mm`` calls for float32 on the
+    CPU, where calling it as :func:`matmul` does gives ``torch.mm``'s results bit for bit on a probe
+    (products of 1 to 9 rows and of 300, depths 5 to 64); ``None`` otherwise (then :class:`FusedActor`
+    calls ``torch.mm``)."""
+    path = _torch_library()
+    if path is None:
+        return None
+    try:
+        fn = ctypes.cast(ctypes.CDLL(str(path)).sgemm_, ctypes.c_void_p).value
+    except (OSError, AttributeError):
+        return None
+    if not fn:
+        return None
+    rng = np.random.default_rng(0)
+    for rows, depth, width in ((1, 5, 64), (3, 8, 64), (4, 64, 192), (9, 64, 2), (300, 64, 64)):
+        a = rng.standard_normal((rows, depth)).astype(np.float32)
+        w = rng.standard_normal((width, depth)).astype(np.float32)
+        c = np.empty((rows, width), dtype=np.float32)
+        matmul(fn, a, w, c)
+        with torch.inference_mode():
+            expected = torch.mm(torch.from_numpy(a), torch.from_numpy(w).t()).numpy()
+        if not np.array_equal(c, expected):
+            return None
+    return int(fn)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -277,72 +555,141 @@ def scout_head(o: np.ndarray, k: float, a: np.ndarray) -> None:
 
 
 class FusedActor:
-    """One actor (:class:`~agents.rmaddpg.policies.RecurrentNet`) for inference on the CPU: its products
-    as torch's (``torch.addmm``, as ``nn.Linear`` and ``nn.GRUCell`` call them) into buffers allocated
-    once for ``capacity`` rows (and again only when a call needs more), the leaky ReLUs in place, the
-    GRU's pointwise part by :func:`gru_pointwise` over the memory in place.
+    """One actor (:class:`~agents.rmaddpg.policies.RecurrentNet`) for inference on the CPU: a step is one
+    call of :func:`actor_forward` (products by torch's ``sgemm_``, biases, leaky ReLUs and the GRU's
+    pointwise part fused), over sub-blocks of ``sub_rows`` rows; where :func:`blas_sgemm` finds no usable
+    routine (or ``blas=False``), the same step with ``torch.mm`` for the products, sub-block by sub-block.
+    The input and output buffers are allocated for ``capacity`` rows (and again only when a call needs
+    more), the hidden buffers once for a sub-block.
 
     :param net: the trained network (its weights are read in place: views of the parameters).
-    :param capacity: rows of the buffers to start with.
+    :param capacity: rows of the input and output buffers to start with.
+    :param sub_rows: rows per sub-block (default :data:`SUB_ROWS`; at least :data:`MIN_ROWS`).
+    :param blas: call ``sgemm_`` from the compiled step (default) or ``torch.mm`` (``False``).
     """
 
-    def __init__(self, net: RecurrentNet, capacity: int = 0) -> None:
+    def __init__(
+        self, net: RecurrentNet, capacity: int = 0, sub_rows: int = SUB_ROWS, blas: bool = True
+    ) -> None:
         linears = [m for m in net.mlp if isinstance(m, nn.Linear)]
         slopes = [m.negative_slope for m in net.mlp if isinstance(m, nn.LeakyReLU)]
         if not linears or len(slopes) != len(linears) or not isinstance(net.gru, nn.GRUCell):
             raise ValueError("FusedActor needs Linear → LeakyReLU blocks followed by a GRUCell")
+        if sub_rows < MIN_ROWS:
+            raise ValueError(f"sub_rows must be at least {MIN_ROWS}, got {sub_rows}")
 
-        def frozen(t: torch.Tensor) -> torch.Tensor:
-            return t.detach().to("cpu", torch.float32)
+        def frozen(t: torch.Tensor) -> np.ndarray:
+            return np.ascontiguousarray(t.detach().to("cpu", torch.float32).numpy())
 
-        # wᵀ as views of the weights, as nn.Linear hands them to addmm
-        self.layers = [
-            (frozen(m.weight).t(), frozen(m.bias), float(s)) for m, s in zip(linears, slopes, strict=True)
-        ]
+        self.weights = tuple(frozen(m.weight) for m in linears)
+        self.biases = tuple(frozen(m.bias) for m in linears)
+        self.slopes = np.array(slopes, dtype=np.float32)  # leaky_relu's slope as float32, as torch's kernel
         gru = net.gru
-        self.w_ih, self.b_ih = frozen(gru.weight_ih).t(), frozen(gru.bias_ih)
-        self.w_hh, self.b_hh = frozen(gru.weight_hh).t(), frozen(gru.bias_hh)
-        self.w_out, self.b_out = frozen(net.head.weight).t(), frozen(net.head.bias)
+        self.w_ih, self.b_ih = frozen(gru.weight_ih), frozen(gru.bias_ih)
+        self.w_hh, self.b_hh = frozen(gru.weight_hh), frozen(gru.bias_hh)
+        self.w_out, self.b_out = frozen(net.head.weight), frozen(net.head.bias)
         self.in_dim = int(linears[0].in_features)
         self.gru_size = int(gru.hidden_size)
         self.widths = [int(m.out_features) for m in linears]
         self.out_dim = int(net.head.out_features)
+        self.sub_rows = int(sub_rows)
+        self.fn = blas_sgemm() if blas else None
+        self._mkl_threads = _mkl_local_threads()
+        rows = self.sub_rows + MIN_ROWS - 1
+        self.hidden = tuple(np.zeros((rows, w), dtype=np.float32) for w in self.widths)
+        self.gi = np.zeros((rows, 3 * self.gru_size), dtype=np.float32)
+        self.gh = np.zeros((rows, 3 * self.gru_size), dtype=np.float32)
+        self._h_pad = np.zeros((MIN_ROWS, self.gru_size), dtype=np.float32)
         self.capacity = -1
-        self._ensure(capacity)
+        self._ensure(max(capacity, MIN_ROWS))
 
     def _ensure(self, rows: int) -> None:
-        """(Re)allocate the buffers for at least ``rows`` rows."""
+        """(Re)allocate the input and output buffers for at least ``rows`` rows."""
         if rows <= self.capacity:
             return
         self.capacity = rows
-        self._x = torch.zeros((rows, self.in_dim))
-        self.x = self._x.numpy()
-        self._hidden = [torch.zeros((rows, w)) for w in self.widths]
-        self._gi = torch.zeros((rows, 3 * self.gru_size))
-        self._gh = torch.zeros((rows, 3 * self.gru_size))
-        self.gi, self.gh = self._gi.numpy(), self._gh.numpy()
-        self._out = torch.zeros((rows, self.out_dim))
-        self.out = self._out.numpy()
+        self.x = np.zeros((rows, self.in_dim), dtype=np.float32)
+        self.out = np.zeros((rows, self.out_dim), dtype=np.float32)
 
     def inputs(self, rows: int) -> np.ndarray:
         """The input buffer's first ``rows`` rows ``(rows, in_dim)``, to fill before :meth:`step`."""
-        self._ensure(rows)
+        self._ensure(max(rows, MIN_ROWS))
         return self.x[:rows]
 
     def step(self, rows: int, h: np.ndarray) -> np.ndarray:
         """One step on the first ``rows`` rows of the input buffer: ``h`` ``(rows, H)`` float32
         (C-contiguous) becomes the new memory in place; returns the head's output ``(rows, out_dim)``
-        before its tanh (a view of a buffer, valid until the next call).
+        before its tanh (a view of a buffer, valid until the next call). Fewer than :data:`MIN_ROWS` rows
+        are computed padded to that many (zero inputs and memories in the padding).
         """
-        x = self._x[:rows]
-        for (w, b, slope), buf in zip(self.layers, self._hidden, strict=True):
-            y = buf[:rows]
-            torch.addmm(b, x, w, out=y)
-            torch.nn.functional.leaky_relu_(y, slope)
-            x = y
-        h_t = torch.from_numpy(h)
-        torch.addmm(self.b_ih, x, self.w_ih, out=self._gi[:rows])
-        torch.addmm(self.b_hh, h_t, self.w_hh, out=self._gh[:rows])
-        gru_pointwise(self.gi[:rows], self.gh[:rows], h)
-        torch.addmm(self.b_out, h_t, self.w_out, out=self._out[:rows])
+        if rows < MIN_ROWS:
+            self.x[rows:MIN_ROWS] = 0.0
+            pad = self._h_pad
+            pad[:] = 0.0
+            pad[:rows] = h
+            self._forward(MIN_ROWS, pad)
+            h[:] = pad[:rows]
+            return self.out[:rows]
+        self._forward(rows, h)
         return self.out[:rows]
+
+    def _forward(self, rows: int, h: np.ndarray) -> None:
+        """One step on ``rows`` rows, MKL on one thread (with several, MKL splits calls of 5 to 11 rows
+        between its threads and computes them by other kernels: a row's results would depend on the thread
+        count, and these small products gain nothing from threads)."""
+        one_thread = self._mkl_threads
+        before = one_thread(1) if one_thread is not None else 0
+        try:
+            self._forward_rows(rows, h)
+        finally:
+            if one_thread is not None:
+                one_thread(before)
+
+    def _forward_rows(self, rows: int, h: np.ndarray) -> None:
+        x, out = self.x[:rows], self.out[:rows]
+        if self.fn is not None:
+            actor_forward(
+                self.fn,
+                x,
+                h,
+                self.weights,
+                self.biases,
+                self.slopes,
+                self.w_ih,
+                self.b_ih,
+                self.w_hh,
+                self.b_hh,
+                self.w_out,
+                self.b_out,
+                self.hidden,
+                self.gi,
+                self.gh,
+                out,
+                self.sub_rows,
+            )
+            return
+        self._forward_torch(x, h, out)
+
+    def _forward_torch(self, x: np.ndarray, h: np.ndarray, out: np.ndarray) -> None:
+        """:func:`actor_forward` with ``torch.mm`` for the products (the same sub-blocks and results)."""
+        t = torch.from_numpy
+        rows, start = x.shape[0], 0
+        with torch.inference_mode():
+            while start < rows:
+                stop = min(start + self.sub_rows, rows)
+                if rows - stop < MIN_ROWS:
+                    stop = rows
+                n = stop - start
+                a = x[start:stop]
+                for w, b, slope, y in zip(self.weights, self.biases, self.slopes, self.hidden, strict=True):
+                    torch.mm(t(a), t(w).t(), out=t(y[:n]))
+                    _bias_leaky_relu_all(y[:n], b, slope)
+                    a = y[:n]
+                hb = h[start:stop]
+                torch.mm(t(a), t(self.w_ih).t(), out=t(self.gi[:n]))
+                torch.mm(t(hb), t(self.w_hh).t(), out=t(self.gh[:n]))
+                gru_pointwise(self.gi[:n], self.gh[:n], self.b_ih, self.b_hh, hb)
+                o = out[start:stop]
+                torch.mm(t(hb), t(self.w_out).t(), out=t(o))
+                _add_bias(o, self.b_out)
+                start = stop
