@@ -29,7 +29,7 @@ import zipfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import torch
@@ -106,8 +106,9 @@ class RMADDPGBatchedPolicy:
 
     :param policy: the trained policy (its online actors are used; the critic is not).
     :param name: name reported by the evaluator.
-    :param block_rows: rows per forward call (:func:`row_blocks`; None: all running episodes in one call);
-        the episodes played are the same either way.
+    :param block_rows: rows per forward call (:func:`row_blocks`; None: all running episodes in one call;
+        ``"auto"``, the default: one call for the fused path, which splits its rows into cache-sized
+        pieces itself, :data:`BLOCK_ROWS` for torch's modules); the episodes played are the same either way.
     :param inference: ``"fused"`` (the default on the CPU) or ``"torch"`` (:data:`INFERENCE_MODES`; the
         default for a policy on a GPU, where the fused path is refused). The two agree but for the last
         bits of float32 in the GRU's sigmoid and tanh and the head's tanh (measured in
@@ -118,13 +119,11 @@ class RMADDPGBatchedPolicy:
         self,
         policy: RMADDPGPolicy,
         name: str = "rmaddpg",
-        block_rows: int | None = BLOCK_ROWS,
+        block_rows: int | None | Literal["auto"] = "auto",
         inference: str | None = None,
     ) -> None:
-        row_blocks(0, block_rows)  # validates block_rows
         self.policy = policy
         self.name = name
-        self.block_rows = block_rows
         self.device = policy.device
         if inference is None:
             inference = "fused" if self.device.type == "cpu" else "torch"
@@ -132,6 +131,10 @@ class RMADDPGBatchedPolicy:
             raise ValueError(f"inference must be one of {', '.join(INFERENCE_MODES)}, got {inference!r}")
         if inference == "fused" and self.device.type != "cpu":
             raise ValueError(f"inference=fused runs on the CPU; the policy is on {self.device} (use torch)")
+        if block_rows == "auto":
+            block_rows = None if inference == "fused" else BLOCK_ROWS
+        row_blocks(0, block_rows)  # validates block_rows
+        self.block_rows: int | None = block_rows
         self.inference = inference
         self._b1 = torch.zeros((0, policy.gru_size), device=self.device)
         self._b2 = torch.zeros((0, policy.gru_size), device=self.device)
