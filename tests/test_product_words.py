@@ -54,7 +54,7 @@ def find_process_words(text: str) -> list[tuple[int, str, str]]:
 
 def test_the_patterns_catch_what_they_are_for():
     period, number, loan = "sess" + "ion", "iss" + "ue", "le" + "nt"  # pieces: the file does not spell them
-    assert find_process_words(f"measured in {period} 13 on a shared 2-core VM beside other jobs")
+    assert find_process_words(f"measured in {period} 13")
     assert find_process_words(f"docs/experiments/options_{period}13/config.yml")
     assert find_process_words(f"the scheme of {number} 4, before {number} 13")
     assert find_process_words(f"no GPU was {loan}; interrupted by the machine's restart")
