@@ -236,7 +236,7 @@ class Channel:
         if self.bits:
             raise ValueError(
                 f"{scheme} sends complex symbols: the {self.describe()} channel sends bits "
-                "(no quantized receiver of it is built)"
+                "(its quantized scheme is hc-bits)"
             )
         if self.fading is not None and not self.csi:
             raise ValueError(

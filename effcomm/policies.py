@@ -75,7 +75,7 @@ PolicyFactory = Callable[..., BatchedPolicy]
 _REGISTRY: dict[str, PolicyFactory] = {}
 
 #: The modules that register the built-in policies (imported once, on first use of the registry).
-BUILTIN_MODULES = ("effcomm.heuristics",)
+BUILTIN_MODULES = ("effcomm.heuristics", "effcomm.heuristics.binary")
 _builtins_loaded = False
 
 #: Entry-point group of checkpoint loaders.

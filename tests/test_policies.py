@@ -42,7 +42,8 @@ def test_builtins_survive_a_user_registration_made_first() -> None:
         "print(type(make_policy('hc-2phase')).__name__, ' '.join(policy_names()))\n"
     )
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == ["HeuristicTwoPhase", "hc-2phase", "hc-mmse", "hc-search", "mine"]
+    names = ["HeuristicTwoPhase", "hc-2phase", "hc-bits", "hc-mmse", "hc-search", "mine"]
+    assert proc.stdout.split() == names
 
 
 @pytest.mark.usefixtures("registries")

@@ -32,12 +32,14 @@ def make_hc(options: HCOptions, mmse: bool = False) -> BatchedPolicy:
     """HC (2 Phase) (HC (MMSE) with ``mmse=True``) under ``options.info``: the shared-knowledge scheme
     (``"shared"``, the default) or the one whose halves share nothing (``"decentralized"``)."""
     if options.info == "decentralized":
-        return DecentralizedHC(two_phase=options.two_phase and not mmse)
+        return DecentralizedHC(two_phase=options.two_phase and not mmse, pilot=options.pilot)
     return HeuristicMMSE(options) if mmse else HeuristicTwoPhase(options)
 
 
 register_policy("hc-mmse", lambda **options: make_hc(HCOptions(**options), mmse=True))
 register_policy("hc-2phase", lambda **options: make_hc(HCOptions(**options)))
+
+
 def make_search(options: SearchOptions) -> BatchedPolicy:
     """HC (Search) under ``options.info``: the one whose halves share nothing (``"decentralized"``, the
     default; of the options, ``search``, ``xi_split``, ``split_below`` and ``backend`` apply to it) or

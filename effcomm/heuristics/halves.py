@@ -11,6 +11,15 @@ the three pieces:
 * :class:`ScoutHalf` — reads o₂ = (m̂, p, ξ) only, keeps a :class:`PublicRecord` and its own belief,
   decodes with a rule that knows the message may have been projected, and moves.
 
+With ``pilot=N`` ≥ 1 (block Rayleigh fading without CSI only, where the one gain h ~ CN(0, 1) of the
+episode is told to no one) steps 1 … N are pilots: the guide sends the known symbol 1, the scout stays
+and estimates h by its MMSE estimate ``ĥ = Σ m̂/(N + σ_z²)`` (the conditional mean; its error variance
+``σ_e² = σ_z²/(N + σ_z²)``, independent of ĥ), and from step N + 1 on both halves play the scheme as
+if the episode had begun there (the public record never sees the pilot steps; the scout has not moved):
+the scout equalises with ĥ as a CSI scout does with h,
+``m̂/ĥ``, and weighs each use by ``2d²|ĥ|²/(σ_z² + σ_e²)``, the error of ĥ counted as noise of unit
+power (|P(m)| ≤ 1, so it is an upper bound of the error's share).
+
 :class:`DecentralizedHC` is the thin :class:`~effcomm.policies.BatchedPolicy` wrapper the evaluator
 calls (``guide(o₁)``, ``scout(o₂)``, ``keep(mask)``): it owns one half of each kind and forwards.
 """
@@ -31,6 +40,19 @@ from effcomm.heuristics.hc import move_targets, uniform_prior, update_grid_belie
 _MAX_GAIN_EXPONENT = 300.0
 #: A move at least this fraction of k on an axis counts as "reached the step limit" (target beyond).
 _AT_LIMIT = 1.0 - 1e-9
+
+
+def require_pilot_channel(config: GuideScoutConfig, scheme: str) -> None:
+    """Refuse, in one line, a pilot on any channel but block Rayleigh fading without CSI.
+
+    :param config: the game. :param scheme: the scheme (for the message).
+    """
+    channel = make_channel(config)
+    if not (channel.name == "rayleigh" and channel.fading == "block" and not channel.csi):
+        raise ValueError(
+            f"{scheme}: a pilot estimates one gain per episode: it needs block rayleigh fading without "
+            f"CSI; got {channel.describe()}"
+        )
 
 
 @dataclass(frozen=True)
@@ -246,23 +268,31 @@ class GuideHalf:
     """The guide of decentralized HC: reads o₁ = (g, p) only.
 
     :param two_phase: HC (2 Phase) (else HC (MMSE)). :param rules: the public rules' constants.
+    :param pilot: the first ``pilot`` steps send the pilot symbol 1 (module docstring).
     """
 
-    def __init__(self, two_phase: bool, rules: PublicRules) -> None:
+    def __init__(self, two_phase: bool, rules: PublicRules, pilot: int = 0) -> None:
         self.two_phase = two_phase
         self.rules = rules
+        self.pilot = pilot
 
     def reset(self, n: int, config: GuideScoutConfig) -> None:
         self.config = config
+        if self.pilot:
+            require_pilot_channel(config, "hc (decentralized)")
         self.record = PublicRecord(config, n, self.two_phase, self.rules)
         self.d = np.zeros(n)
+        self.pilot_due = int(self.pilot)
 
     def keep(self, idx: np.ndarray) -> None:
         self.record.keep(idx)
         self.d = self.d.take(idx)
 
     def act(self, obs: GuideObservation) -> np.ndarray:
-        """``m = P(d·(u_x + j u_y))``, ``u = g − p``, with the public gain d."""
+        """``m = P(d·(u_x + j u_y))``, ``u = g − p``, with the public gain d (the pilot 1 first)."""
+        if self.pilot_due:
+            self.pilot_due -= 1
+            return np.ones(obs.gx.shape[0], dtype=np.complex128)
         ux = obs.gx - obs.px
         uy = obs.gy - obs.py
         xi = linf(ux, uy) <= self.config.k / 2.0  # ξ⁽ᵗ⁻¹⁾, which the scout observes
@@ -281,19 +311,28 @@ class ScoutHalf:
     variance ``b₁``; phase 2 moves to the grid point nearest the likelihood's mean.
 
     :param two_phase: HC (2 Phase) (else HC (MMSE)). :param rules: the public rules' constants.
+    :param pilot: the first ``pilot`` steps are pilots from which the scout estimates h (module docstring).
     """
 
-    _STATE = ("b2x", "b2y", "b1x", "b1y", "lam", "wx", "wy", "d")
+    _STATE = ("b2x", "b2y", "b1x", "b1y", "lam", "wx", "wy", "d", "h_hat")
 
-    def __init__(self, two_phase: bool, rules: PublicRules) -> None:
+    def __init__(self, two_phase: bool, rules: PublicRules, pilot: int = 0) -> None:
         self.two_phase = two_phase
         self.rules = rules
+        self.pilot = pilot
 
     def reset(self, n: int, config: GuideScoutConfig) -> None:
         self.config = config
         self.noise_var = config.noise_var
         self.channel = make_channel(config)
-        self.channel.require_coherent("hc (decentralized)")
+        if self.pilot:
+            require_pilot_channel(config, "hc (decentralized)")
+        else:
+            self.channel.require_coherent("hc (decentralized)")
+        self.pilot_due = int(self.pilot)
+        #: The sum of the pilots received, then (after the last) the MMSE estimate ĥ of h; σ_e², its error.
+        self.h_hat = np.zeros(n, dtype=np.complex128)
+        self.error_var = self.noise_var / (self.pilot + self.noise_var) if self.pilot else 0.0
         self.record = PublicRecord(config, n, self.two_phase, self.rules)
         self.b2x, self.b2y, self.b1x, self.b1y = uniform_prior(n, config)
         self.lam = np.zeros(n)
@@ -306,7 +345,14 @@ class ScoutHalf:
             setattr(self, name, getattr(self, name).take(idx))
 
     def act(self, obs: ScoutObservation) -> tuple[np.ndarray, np.ndarray]:
-        """Decode this use with the public gain, update the belief, move."""
+        """Decode this use with the public gain, update the belief, move (after the pilot, if any)."""
+        if self.pilot_due:  # ĥ = E[h | m̂…] for the pilot symbol 1 and h ~ CN(0, 1); the scout stays
+            self.pilot_due -= 1
+            self.h_hat = self.h_hat + np.asarray(obs.mhat, dtype=np.complex128)
+            if not self.pilot_due:
+                self.h_hat = self.h_hat / (self.pilot + self.noise_var)
+            zero = np.zeros(self.h_hat.shape[0])
+            return zero, zero.copy()
         px, py = obs.px, obs.py
         k = self.config.k
         xi = obs.xi & self.config.context
@@ -321,10 +367,14 @@ class ScoutHalf:
             self.wy[rows] *= scale
         precision = (2.0 / self.noise_var) * (d * d)
         mhat = obs.mhat
-        h = self.channel.coherent_gain(obs.h, "hc (decentralized)")
-        if h is not None:  # fading with CSI: equalise, weigh the use by |h|² (the public record does not)
-            mhat, gain2 = equalise(mhat, h)
-            precision = precision * gain2
+        if self.pilot:  # equalise with ĥ; its error counts as noise of (at most) unit signal power
+            mhat, gain2 = equalise(mhat, self.h_hat)
+            precision = (2.0 / (self.noise_var + self.error_var)) * (d * d) * gain2
+        else:
+            h = self.channel.coherent_gain(obs.h, "hc (decentralized)")
+            if h is not None:  # fading with CSI: equalise, weigh the use by |h|² (the public record does not)
+                mhat, gain2 = equalise(mhat, h)
+                precision = precision * gain2
         rules = self.rules
         inv_d = 1.0 / d
         if rules.censor_boost != 1.0:
@@ -381,11 +431,15 @@ class DecentralizedHC(Halves):
     calls, owning a :class:`GuideHalf` and a :class:`ScoutHalf` that share no state.
 
     :param two_phase: HC (2 Phase) (else HC (MMSE)). :param rules: the public rules' constants.
+    :param pilot: pilot steps first, from which the scout estimates h (block fading without CSI).
     """
 
-    def __init__(self, two_phase: bool = True, rules: PublicRules | None = None) -> None:
+    def __init__(self, two_phase: bool = True, rules: PublicRules | None = None, pilot: int = 0) -> None:
         self.rules = rules or PublicRules()
         self.two_phase = two_phase
+        self.pilot = pilot
         self.name = ("hc-2phase" if two_phase else "hc-mmse") + ":info=decentralized"
-        self.guide_half = GuideHalf(two_phase, self.rules)
-        self.scout_half = ScoutHalf(two_phase, self.rules)
+        if pilot:
+            self.name += f",pilot={pilot}"
+        self.guide_half = GuideHalf(two_phase, self.rules, pilot)
+        self.scout_half = ScoutHalf(two_phase, self.rules, pilot)

@@ -82,6 +82,9 @@ GainRule = Literal["rms", "mean-norm"]
 PowerRule = Literal["genie", "clip"]
 InfoRule = Literal["shared", "decentralized"]
 
+#: The most pilot steps of ``HCOptions.pilot``.
+MAX_PILOT = 20
+
 #: Exponent cap for the phase-2 gain recursion (the gain is capped by the power constraint anyway).
 _MAX_GAIN_EXPONENT = 300.0
 
@@ -101,12 +104,16 @@ class HCOptions:
     :param power: per-use power rule, ``"genie"`` or ``"clip"`` (``info="shared"`` only).
     :param info: ``"shared"`` (the paper's assumptions, items 1–3) or ``"decentralized"`` (each half
         reads only its own observations, items 4–9; :mod:`effcomm.heuristics.halves`).
+    :param pilot: pilot steps, 0 … 20 (``info="decentralized"`` on block fading without CSI only): the
+        first ``pilot`` steps send the known symbol 1, from which the scout estimates the episode's gain
+        (:mod:`effcomm.heuristics.halves`); 0, the default, sends none.
     """
 
     two_phase: bool = True
     gain: GainRule = "rms"
     power: PowerRule = "genie"
     info: InfoRule = "shared"
+    pilot: int = 0
 
     def __post_init__(self) -> None:
         if self.gain not in ("rms", "mean-norm"):
@@ -117,6 +124,16 @@ class HCOptions:
             raise ValueError(f"info must be 'shared' or 'decentralized', got {self.info!r}")
         if self.info == "decentralized" and self.gain != "rms":
             raise ValueError("info=decentralized has its own public gain rule: gain must be 'rms'")
+        pilot = self.pilot
+        if isinstance(pilot, str) and pilot.strip().isdigit():
+            pilot = int(pilot)
+        if isinstance(pilot, bool) or not isinstance(pilot, int) or not 0 <= pilot <= MAX_PILOT:
+            raise ValueError(
+                f"pilot must be a number of pilot steps within [0, {MAX_PILOT}], got {self.pilot!r}"
+            )
+        object.__setattr__(self, "pilot", pilot)
+        if pilot and self.info != "decentralized":
+            raise ValueError("pilot is an option of info=decentralized")
 
 
 def uniform_prior(n: int, config: GuideScoutConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
