@@ -229,6 +229,43 @@ def with_device(specs: Sequence[str], device: str | None) -> list[str]:
     return out
 
 
+#: The config fields ``effcomm curves`` gives no flag of their own: the figures' axes and points set
+#: them, and the world is the paper's; the channel's flags are eval's (``--channel``, ``--fading``,
+#: ``--no-csi``, ``--bits``), ``pb`` is ``--pb-values`` / ``--fig2-pb``.
+_CURVES_NO_FLAG = (
+    "height",
+    "width",
+    "k",
+    "steps_max",
+    "snr_db",
+    "reward_distance",
+    "context",
+    "snr_db_range",
+    "observe_snr",
+    "pb",
+)
+_FIG1_PBS = (0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)  # effcomm.curves.FIG1_PBS (not imported here)
+_CURVES_DESCRIPTION = (
+    "Fig. 1 (P_fail vs SNR) and Fig. 2 (P_fail vs steps_max at 0 dB) for every policy, as PNG and CSV. "
+    "With --channel rayleigh Fig. 1 is against the average SNR; with --channel bsc/bec (no SNR) against "
+    "pb (--pb-values) and Fig. 2 at --fig2-pb. Off AWGN the files are named by the channel "
+    "(fig1_rayleigh-fast-csi.png, fig1_bsc-8.csv, ...; fig1.* and fig2.* stay AWGN's), their CSVs add "
+    "the channel's columns, no converse is drawn (effcomm.limits bounds the AWGN channel), a policy that "
+    "refuses the channel is skipped with a notice (an error when none is left), and --zoo is refused "
+    "(the index's models are AWGN ones)."
+)
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability, got {text!r}") from None
+    if not 0.0 <= value <= 1.0:  # NaN fails too
+        raise argparse.ArgumentTypeError(f"must be within [0, 1], got {text}")
+    return value
+
+
 def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     """The ``effcomm`` parser; ``with_train=False`` skips importing the training stack (torch)."""
     parser = _Parser(prog="effcomm", description="Effective communications: guide–scout MA-POMDP toolkit.")
@@ -256,7 +293,11 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     _add_device_argument(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("curves", help="Fig. 1 (P_fail vs SNR) and Fig. 2 (P_fail vs steps_max): PNG + CSV")
+    p = sub.add_parser(
+        "curves",
+        help="Fig. 1 (P_fail vs SNR) and Fig. 2 (P_fail vs steps_max): PNG + CSV",
+        description=_CURVES_DESCRIPTION,
+    )
     p.add_argument("--out", default="results/curves", help="output folder (default results/curves)")
     p.add_argument(
         "--policies",
@@ -297,11 +338,39 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
         "earlier run with the same spec, checkpoint content, game, episodes and seed)",
     )
     p.add_argument("--seed", type=_nonneg_int, default=0)
-    p.add_argument("--snr-min", type=float, default=-10.0)
-    p.add_argument("--snr-max", type=float, default=5.0)
-    p.add_argument("--snr-step", type=float, default=1.0)
+    p.add_argument(
+        "--snr-min", type=float, default=None, help="Fig. 1's lowest SNR in dB (default -10; not on bsc/bec)"
+    )
+    p.add_argument(
+        "--snr-max", type=float, default=None, help="Fig. 1's highest SNR in dB (default 5; not on bsc/bec)"
+    )
+    p.add_argument(
+        "--snr-step", type=float, default=None, help="Fig. 1's SNR step in dB (default 1; not on bsc/bec)"
+    )
     p.add_argument(
         "--steps", type=_positive_int, nargs="+", default=[40, 45, 50, 55], help="Fig. 2 steps_max"
+    )
+    add_config_arguments(p, skip=_CURVES_NO_FLAG)
+    p.add_argument(
+        "--pb-values",
+        type=_probability,
+        nargs="+",
+        default=None,
+        metavar="P",
+        help=f"bsc/bec: Fig. 1's pb values, a linear axis (default {' '.join(f'{x:g}' for x in _FIG1_PBS)})",
+    )
+    p.add_argument(
+        "--fig2-pb",
+        type=_probability,
+        default=None,
+        metavar="P",
+        help="bsc/bec: Fig. 2's pb (default 0.1)",
+    )
+    p.add_argument(
+        "--awgn-reference",
+        action="store_true",
+        help="rayleigh: also draw each policy on AWGN at Fig. 1's SNRs (dashed; its rows in Fig. 1's CSV "
+        "with channel awgn)",
     )
     p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
     p.add_argument(
@@ -445,17 +514,42 @@ def _cmd_curves(args: argparse.Namespace) -> int:
     from effcomm.curves import (
         DEFAULT_ZOO_ALGOS,
         DEFAULT_ZOO_RECIPES,
+        FIG1_PBS,
+        FIG2_PB,
         CurvePoint,
+        channel_words,
+        fig1_axis,
         make_curves,
         summary_table,
     )
 
-    if not args.snr_step > 0:
-        raise ValueError(f"--snr-step must be > 0, got {args.snr_step}")
-    lo, hi = validate_snr_db(args.snr_min), validate_snr_db(args.snr_max)
+    base = config_from_args(args, skip=_CURVES_NO_FLAG)  # the channel (its flags validated there)
+    binary = base.channel in ("bsc", "bec")
+    snr_flags = [f"--snr-{n}" for n in ("min", "max", "step") if getattr(args, f"snr_{n}") is not None]
+    if binary and snr_flags:
+        raise ValueError(
+            f"{', '.join(snr_flags)}: the {base.channel} channel sends bits, it has no SNR (give --pb-values)"
+        )
+    for value, flag in ((args.pb_values, "--pb-values"), (args.fig2_pb, "--fig2-pb")):
+        if value is not None and not binary:
+            raise ValueError(f"{flag} is for --channel bsc or bec, not {base.channel}")
+    if args.awgn_reference and base.channel != "rayleigh":
+        raise ValueError(f"--awgn-reference is for --channel rayleigh, not {base.channel}")
+    if args.zoo is not None and base.channel != "awgn":
+        raise ValueError(
+            f"--zoo draws AWGN models (the index names no channel), not on --channel {base.channel}"
+        )
+    snr_step = 1.0 if args.snr_step is None else args.snr_step
+    if not snr_step > 0:
+        raise ValueError(f"--snr-step must be > 0, got {snr_step}")
+    lo = validate_snr_db(-10.0 if args.snr_min is None else args.snr_min)
+    hi = validate_snr_db(5.0 if args.snr_max is None else args.snr_max)
     if hi < lo:
         raise ValueError("--snr-max must be >= --snr-min")
-    snrs = [float(x) for x in np.round(np.arange(lo, hi + 1e-9, args.snr_step), 6)]
+    snrs = [float(x) for x in np.round(np.arange(lo, hi + 1e-9, snr_step), 6)]
+    pbs = list(FIG1_PBS if args.pb_values is None else args.pb_values)
+    if len(set(pbs)) != len(pbs):
+        raise ValueError(f"--pb-values names a value twice: {' '.join(f'{x:g}' for x in pbs)}")
     for given, flag in ((args.zoo_recipe, "--zoo-recipe"), (args.zoo_algo, "--zoo-algo")):
         if given is not None and args.zoo is None:
             raise ValueError(f"{flag} needs --zoo INDEX.csv")
@@ -468,6 +562,13 @@ def _cmd_curves(args: argparse.Namespace) -> int:
 
     def log(point: CurvePoint) -> None:
         print(json.dumps(point.to_dict()), flush=True)  # one line per evaluation, learned ones too
+
+    skipped: list[tuple[str, str]] = []
+
+    def skip(spec: str, why: str) -> None:
+        skipped.append((spec, why))
+        if args.json:
+            print(json.dumps({"skipped": spec, "why": why}), flush=True)
 
     paths = make_curves(
         args.out,
@@ -485,15 +586,24 @@ def _cmd_curves(args: argparse.Namespace) -> int:
         zoo_recipes=args.zoo_recipe or DEFAULT_ZOO_RECIPES,
         zoo_algos=args.zoo_algo or DEFAULT_ZOO_ALGOS,
         reuse=not args.fresh,
+        base=base,
+        pbs=pbs,
+        fig2_pb=FIG2_PB if args.fig2_pb is None else args.fig2_pb,
+        awgn_reference=args.awgn_reference,
+        on_skip=skip,
     )
     if args.json:
         print(json.dumps({k: str(v) for k, v in paths.items()}))
         return 0
-    for csv_key, x_field, title in (("fig1_csv", "snr_db", "Fig. 1"), ("fig2_csv", "steps_max", "Fig. 2")):
+    on = "" if base.channel == "awgn" else f" on {channel_words(base)}"
+    figures = (("fig1_csv", fig1_axis(base), "Fig. 1"), ("fig2_csv", "steps_max", "Fig. 2"))
+    for csv_key, x_field, title in figures:
         label = (rule or StoppingRule.fixed(episodes or 1_000_000)).describe()
         extra = ", other caps for " + ", ".join(f"{k} ({v:,})" for k, v in caps.items()) if caps else ""
-        print(f"{title}: P_fail, {label} a point{extra} (seed {args.seed})")
+        print(f"{title}{on}: P_fail, {label} a point{extra} (seed {args.seed})")
         print(summary_table(paths[csv_key], x_field) + "\n")
+    for spec, why in skipped:
+        print(f"skipped {spec}: {why}")
     print("wrote " + " ".join(str(v) for v in paths.values()))
     return 0
 

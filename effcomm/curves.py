@@ -17,6 +17,17 @@ heuristics. The core never imports an agent: a row's path is a spec that
 :func:`effcomm.policies.make_policy` resolves through its checkpoint loaders. A learned scheme is named
 ``<algo>`` (``<algo>-nocontext`` when its scout does not see ξ); with several training seeds at a point it
 is drawn as the median over the seeds with their min–max band.
+
+On another channel than AWGN (the base config's ``channel``, docs/channels.md) the figures are named by
+the channel (:func:`channel_tag`: ``fig1_rayleigh-fast-csi.png``, ``fig1_bsc-8.csv``, …), so that the
+AWGN figures ``fig1.*`` / ``fig2.*`` are never overwritten, and their CSVs add the channel's columns
+(:data:`CHANNEL_FIELDS`). On Rayleigh fading Fig. 1 is drawn against the *average* SNR; on the binary
+channels, which have no SNR, against the crossover / erasure probability ``pb`` (a linear axis), and
+Fig. 2 at one ``pb``. The converses of :mod:`effcomm.limits` are computed for the AWGN channel and are
+drawn on AWGN only. A scheme that refuses the channel (its ``reset`` raises a one-line ``ValueError``, e.g.
+every HC scheme on a fading channel without receiver CSI or on a binary channel) is skipped and reported
+(:func:`channel_refusal`); learned models of a zoo index are drawn on AWGN only (the index names no
+channel).
 """
 
 from __future__ import annotations
@@ -33,13 +44,19 @@ from typing import Any
 
 import numpy as np
 
-from effcomm.envs.config import GuideScoutConfig, config_columns
+from effcomm.envs.config import CHANNEL_FIELDS, GuideScoutConfig, config_columns
 from effcomm.evaluation import EvalResult, failure_probability, stopping_rule
 from effcomm.io import atomic_write, atomic_write_text
 from effcomm.stopping import StoppingRule
 
 FIG1_SNRS = tuple(float(x) for x in np.arange(-10.0, 5.0 + 1e-9, 1.0))
 FIG2_STEPS = (40, 45, 50, 55)
+#: Fig. 1's ``pb`` grid on a binary channel (crossover or erasure probability).
+FIG1_PBS = (0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
+#: Fig. 2's ``pb`` on a binary channel (the config's default).
+FIG2_PB = 0.1
+#: The channels without an SNR: Fig. 1 is drawn against ``pb`` there.
+BINARY_CHANNELS = ("bsc", "bec")
 #: Columns of :func:`results_csv` (the fields of ``effcomm eval``'s JSON; :mod:`effcomm.sweep` builds
 #: its own columns on these).
 CSV_FIELDS = (
@@ -86,6 +103,76 @@ DEFAULT_ZOO_RECIPES = ("default",)
 #: RecurrentPPO baseline is drawn with ``algos=("rmaddpg", "recurrentppo")``, ``--zoo-algo``).
 DEFAULT_ZOO_ALGOS = ("rmaddpg",)
 _SNR_TOL = 1e-6
+
+
+def channel_tag(config: GuideScoutConfig) -> str:
+    """The channel's part of a figure's file name: ``""`` on AWGN (``fig1.png``, as always),
+    ``rayleigh-fast-csi`` / ``rayleigh-block-nocsi`` …, ``bsc-8`` / ``bec-8`` (the bits a step).
+
+    :param config: the figure's game (its channel and the channel's parameters).
+    """
+    if config.channel == "awgn":
+        return ""
+    if config.channel == "rayleigh":
+        return f"rayleigh-{config.fading}-{'csi' if config.csi else 'nocsi'}"
+    return f"{config.channel}-{config.bits}"
+
+
+def figure_stem(config: GuideScoutConfig, number: int) -> str:
+    """A figure's file name without its suffix: ``fig1`` on AWGN, ``fig1_<channel tag>`` otherwise.
+
+    :param config: the figure's game. :param number: 1 or 2.
+    """
+    tag = channel_tag(config)
+    return f"fig{number}_{tag}" if tag else f"fig{number}"
+
+
+def curves_fields(config: GuideScoutConfig) -> tuple[str, ...]:
+    """A figure's CSV columns: :data:`CURVES_CSV_FIELDS`, and on another channel than AWGN the channel's
+    columns :data:`~effcomm.envs.config.CHANNEL_FIELDS` (those it does not use at their defaults, as
+    :func:`~effcomm.envs.config.config_columns` fills them in). :param config: the figure's game."""
+    return CURVES_CSV_FIELDS if config.channel == "awgn" else (*CURVES_CSV_FIELDS, *CHANNEL_FIELDS)
+
+
+def fig1_axis(config: GuideScoutConfig) -> str:
+    """Fig. 1's x field: ``snr_db`` (the average SNR on fading), or ``pb`` on a binary channel."""
+    return "pb" if config.channel in BINARY_CHANNELS else "snr_db"
+
+
+def _fig1_label(config: GuideScoutConfig) -> str:
+    if config.channel == "rayleigh":
+        return "average SNR E|h|²/σ_z² (dB)"
+    if config.channel == "bsc":
+        return "crossover probability pb"
+    if config.channel == "bec":
+        return "erasure probability pb"
+    return "SNR (dB)"
+
+
+def channel_words(config: GuideScoutConfig) -> str:
+    """The channel as titles and messages name it: ``rayleigh (fast, CSI)``, ``bsc (8 bits)`` (a figure's
+    ``pb`` is its axis, or Fig. 2's, so it is left out). :param config: the figure's game."""
+    from effcomm.channel import make_channel
+
+    text = make_channel(config).describe()
+    return text.split(", pb=")[0] + ")" if config.channel in BINARY_CHANNELS else text
+
+
+def channel_refusal(spec: str, config: GuideScoutConfig) -> str | None:
+    """Why a scheme does not run on a config's channel (its one-line ``ValueError`` from ``reset``), or
+    None where it runs. A refusal is the channel's (every HC scheme without receiver CSI or on a binary
+    channel, ``hc-search:info=shared`` off AWGN), so one config of the channel is asked.
+
+    :param spec: a policy spec. :param config: a point of the figure.
+    """
+    from effcomm.policies import make_policy
+
+    policy = make_policy(spec)
+    try:
+        policy.reset(1, config)
+    except ValueError as exc:
+        return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return None
 
 
 @dataclass(frozen=True)
@@ -393,8 +480,11 @@ def summary_table(csv_path: str | Path, x_field: str, max_columns: int = 6) -> s
         stride += 1
     xs = xs[anchor % stride :: stride]
     groups: dict[str, dict[float, list[tuple[float, float]]]] = {}
+    several = len({r.get("channel", "") for r in rows}) > 1  # a reference curve on another channel
     for r in rows:
         name = f"{r['policy']} ({r['recipe']})" if r.get("recipe") else r["policy"]
+        if several:
+            name += f" [{r['channel']}]"
         at = groups.setdefault(name, {}).setdefault(float(r[x_field]), [])
         at.append((float(r["p_fail"]), float(r["ci95_hi"])))
 
@@ -404,8 +494,11 @@ def summary_table(csv_path: str | Path, x_field: str, max_columns: int = 6) -> s
         p = float(np.median([v[0] for v in values]))
         return f"{p:.2g}" if p > 0 else f"0 (<{float(np.median([v[1] for v in values])):.1g})"
 
-    unit = " dB" if x_field == "snr_db" else " steps"
-    header = ["scheme", *(f"{x:g}{unit}" for x in xs)]
+    if x_field == "pb":
+        header = ["scheme", *(f"pb {x:g}" for x in xs)]
+    else:
+        unit = " dB" if x_field == "snr_db" else " steps"
+        header = ["scheme", *(f"{x:g}{unit}" for x in xs)]
     body = [[name, *(cell(at.get(x)) for x in xs)] for name, at in groups.items()]
     widths = [max(len(line[i]) for line in (header, *body)) for i in range(len(header))]
 
@@ -416,6 +509,17 @@ def summary_table(csv_path: str | Path, x_field: str, max_columns: int = 6) -> s
     return "\n".join(fmt(line) for line in (header, *body))
 
 
+def _xvalue(result: EvalResult, xkey: str) -> float:
+    """A result's value on a figure's axis: its ``snr_db`` or ``steps_max``, or a config field (``pb``)."""
+    if hasattr(result, xkey):
+        return float(getattr(result, xkey))
+    return float(config_columns(result.config)[xkey])
+
+
+def _channel_of(point: CurvePoint) -> str:
+    return str(point.result.config.get("channel", "awgn"))
+
+
 def _floor(points: Sequence[CurvePoint]) -> float:
     """The lowest value drawn: the lower Wilson bound of a point with failures, else its upper bound."""
     values = [p.result.ci95[0] if p.result.failures else p.result.ci95[1] for p in points]
@@ -423,7 +527,7 @@ def _floor(points: Sequence[CurvePoint]) -> float:
 
 
 def _plot_heuristic(ax: Any, rows: Sequence[CurvePoint], xkey: str, label: str) -> None:
-    x = np.array([getattr(r.result, xkey) for r in rows], dtype=float)
+    x = np.array([_xvalue(r.result, xkey) for r in rows], dtype=float)
     p = np.array([r.result.p_fail for r in rows])
     lo = np.array([r.result.ci95[0] for r in rows])
     hi = np.array([r.result.ci95[1] for r in rows])
@@ -441,13 +545,28 @@ def _plot_heuristic(ax: Any, rows: Sequence[CurvePoint], xkey: str, label: str) 
         ax.plot(x[~pos], hi[~pos], "v", color=line.get_color(), ms=6, label=None if pos.any() else label)
 
 
+def _plot_reference(ax: Any, rows: Sequence[CurvePoint], xkey: str, label: str, color: Any) -> None:
+    """A reference curve (a scheme on AWGN beside its curve on the figure's channel): dashed, without
+    intervals, ``v`` at the upper bound of a point with no failure."""
+    x = np.array([_xvalue(r.result, xkey) for r in rows], dtype=float)
+    p = np.array([r.result.p_fail for r in rows])
+    hi = np.array([r.result.ci95[1] for r in rows])
+    pos = p > 0
+    (line,) = ax.plot(
+        x[pos], p[pos], "x--", color=color, ms=4, lw=1.0, alpha=0.8, label=label if pos.any() else None
+    )
+    if (~pos).any():
+        mark = line.get_color()
+        ax.plot(x[~pos], hi[~pos], "v", mfc="none", color=mark, ms=5, label=None if pos.any() else label)
+
+
 def _plot_learned(ax: Any, rows: Sequence[CurvePoint], xkey: str, label: str, bottom: float) -> None:
     """Median over the training seeds at each point (``v`` at the median upper bound where the median
     is 0), with the min–max band over the seeds where there are several (clipped at the axis)."""
-    xs = sorted({float(getattr(r.result, xkey)) for r in rows})
+    xs = sorted({float(_xvalue(r.result, xkey)) for r in rows})
     med, band_lo, band_hi, zero, counts = [], [], [], [], []
     for at_x in xs:
-        at = [r.result for r in rows if float(getattr(r.result, xkey)) == at_x]
+        at = [r.result for r in rows if float(_xvalue(r.result, xkey)) == at_x]
         counts.append(len(at))
         p = np.array([r.p_fail for r in at])
         m = float(np.median(p))
@@ -483,7 +602,11 @@ def _plot(
     title: str,
     bounds: dict[str, tuple[np.ndarray, np.ndarray]],
     path: Path,
+    channel: str = "awgn",
 ) -> None:
+    """Draw one figure: the ``channel``'s curves (heuristics with their 95 % intervals, learned medians
+    with their bands), the reference curves of another channel (dashed, in their scheme's colour) and the
+    converses in ``bounds``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -491,16 +614,24 @@ def _plot(
 
     fig, ax = plt.subplots(figsize=(7.2, 6.0))
     bottom = max(_floor(points) / 3.0, 1e-7)
-    for key in dict.fromkeys((p.scheme, p.recipe, p.learned) for p in points):
+    main = [p for p in points if _channel_of(p) == channel]
+    colors: dict[str, Any] = {}
+    for key in dict.fromkeys((p.scheme, p.recipe, p.learned) for p in main):
         scheme, recipe, learned = key
         rows = sorted(
-            (p for p in points if (p.scheme, p.recipe, p.learned) == key),
-            key=lambda p: getattr(p.result, xkey),
+            (p for p in main if (p.scheme, p.recipe, p.learned) == key),
+            key=lambda p: _xvalue(p.result, xkey),
         )
         if learned:
             _plot_learned(ax, rows, xkey, f"{scheme}, {recipe} recipe", bottom)
         else:
+            first = len(ax.lines)
             _plot_heuristic(ax, rows, xkey, legend_label(rows[0]))
+            colors[scheme] = ax.lines[first].get_color()  # its curve's (the first line it drew)
+    reference = [p for p in points if _channel_of(p) != channel]  # the AWGN reference curves
+    for scheme in dict.fromkeys(p.scheme for p in reference):
+        rows = sorted((p for p in reference if p.scheme == scheme), key=lambda p: _xvalue(p.result, xkey))
+        _plot_reference(ax, rows, xkey, f"{legend_label(rows[0])}, on AWGN", colors.get(scheme))
     for label, (bx, by) in bounds.items():
         keep = by > 0
         ax.plot(bx[keep], by[keep], "--", lw=1.2, label=label)
@@ -546,6 +677,19 @@ def _bounds_vs_steps(
     }
 
 
+def fig1_configs(
+    base: GuideScoutConfig, snrs: Sequence[float], pbs: Sequence[float], steps_max: int
+) -> list[GuideScoutConfig]:
+    """Fig. 1's points: ``base`` at each SNR, or at each ``pb`` on a binary channel, and ``steps_max``.
+
+    :param base: the game, its channel included. :param snrs: the SNRs (dB). :param pbs: the ``pb``
+        grid (binary channels). :param steps_max: Fig. 1's episode length.
+    """
+    if base.channel in BINARY_CHANNELS:
+        return [base.replace(pb=pb, steps_max=steps_max) for pb in pbs]
+    return [base.replace(snr_db=s, steps_max=steps_max) for s in snrs]
+
+
 #: One evaluation to run: ``(scheme, spec, config, training seed or None, recipe)``.
 _Job = tuple[str, str, GuideScoutConfig, int | None, str]
 
@@ -558,6 +702,9 @@ def figure_jobs(
     fig1_steps: int,
     fig2_snr: float,
     base: GuideScoutConfig,
+    pbs: Sequence[float] = FIG1_PBS,
+    fig2_pb: float = FIG2_PB,
+    awgn_reference: bool = False,
 ) -> tuple[list[_Job], list[_Job]]:
     """What each figure evaluates: every heuristic at every point, then each zoo row at the point it
     names if that point is on the figure (Fig. 1: its SNR on the grid and ``steps_max == fig1_steps``;
@@ -568,11 +715,23 @@ def figure_jobs(
     :param snrs: Fig. 1's SNR grid (dB).
     :param steps_list: Fig. 2's steps_max values.
     :param fig1_steps: Fig. 1's steps_max.
-    :param fig2_snr: Fig. 2's SNR (dB).
-    :param base: the game's other parameters.
+    :param fig2_snr: Fig. 2's SNR (dB; the average SNR on fading).
+    :param base: the game's other parameters, its channel included.
+    :param pbs: Fig. 1's ``pb`` grid on a binary channel (there instead of ``snrs``).
+    :param fig2_pb: Fig. 2's ``pb`` on a binary channel (there instead of ``fig2_snr``).
+    :param awgn_reference: on a fading channel, also each policy on AWGN at Fig. 1's SNRs (after the
+        channel's jobs).
     """
-    fig1_cfgs = [base.replace(snr_db=s, steps_max=fig1_steps) for s in snrs]
-    fig2_cfgs = [base.replace(snr_db=fig2_snr, steps_max=n) for n in steps_list]
+    fig1_cfgs = fig1_configs(base, snrs, pbs, fig1_steps)
+    if base.channel in BINARY_CHANNELS:
+        fig2_cfgs = [base.replace(pb=fig2_pb, steps_max=n) for n in steps_list]
+    else:
+        fig2_cfgs = [base.replace(snr_db=fig2_snr, steps_max=n) for n in steps_list]
+    if awgn_reference and base.channel != "awgn":
+        if base.channel != "rayleigh":
+            raise ValueError(f"an AWGN reference needs an SNR: the {base.channel} channel has none")
+        awgn = base.replace(channel="awgn", fading="fast", csi=True)
+        fig1_cfgs += [awgn.replace(snr_db=s, steps_max=fig1_steps) for s in snrs]
     fig1: list[_Job] = [(spec, spec, cfg, None, "") for spec in policies for cfg in fig1_cfgs]
     fig2: list[_Job] = [(spec, spec, cfg, None, "") for spec in policies for cfg in fig2_cfgs]
     for row in zoo_rows:
@@ -664,8 +823,13 @@ def make_curves(
     reuse: bool = True,
     stopping: StoppingRule | None = None,
     caps: Mapping[str, int] | None = None,
+    pbs: Sequence[float] = FIG1_PBS,
+    fig2_pb: float = FIG2_PB,
+    awgn_reference: bool = False,
+    on_skip: Callable[[str, str], None] | None = None,
 ) -> dict[str, Path]:
-    """Compute Fig. 1 and Fig. 2 and write ``fig1.csv``, ``fig1.png``, ``fig2.csv``, ``fig2.png``.
+    """Compute Fig. 1 and Fig. 2 and write ``fig1.csv``, ``fig1.png``, ``fig2.csv``, ``fig2.png`` (on
+    another channel than AWGN ``fig1_<tag>.*`` and ``fig2_<tag>.*``, :func:`figure_stem`).
 
     The zoo index is read and every spec built once before any evaluation (a bad index, spec or
     checkpoint fails at once, and nothing is written); a point shared by both figures (Fig. 1's
@@ -675,24 +839,32 @@ def make_curves(
     written atomically), and a later run into the same folder reuses every evaluation whose
     :func:`point_key` (spec, checkpoint content, game, episodes, seed) is unchanged, so an interrupted run
     (or a grid too long for one sitting) goes on where it stopped and adding a zoo row costs only its own
-    points. The rows are the same whether an evaluation was reused or not (``seconds`` is the time it
-    took when it was made). A change of the evaluator's code is not part of the key: ``reuse=False``
-    (``effcomm curves --fresh``) evaluates everything again.
+    points. The game's dictionary names the channel (except on AWGN, whose keys are what they were before
+    channels were named), so a point of one channel is never reused for another. The rows are the same
+    whether an evaluation was reused or not (``seconds`` is the time it took when it was made). A change
+    of the evaluator's code is not part of the key: ``reuse=False`` (``effcomm curves --fresh``) evaluates
+    everything again.
+
+    On another channel than AWGN (``base.channel``) a policy that refuses the channel
+    (:func:`channel_refusal`) is skipped and reported to ``on_skip``; no converse is drawn (those of
+    :mod:`effcomm.limits` are for the AWGN channel).
 
     :param out_dir: output folder.
     :param policies: policy specs drawn at every point (the heuristics).
     :param episodes: episodes per point (a fixed count; default 10⁶ unless ``stopping``).
     :param seed: seed of the episodes, shared by all points and schemes.
-    :param snrs: Fig. 1 SNR grid (dB).
+    :param snrs: Fig. 1 SNR grid (dB; the average SNR on fading; not used on a binary channel).
     :param steps_list: Fig. 2 steps_max values.
     :param fig1_steps: steps_max of Fig. 1.
-    :param fig2_snr: SNR of Fig. 2.
-    :param base: base game parameters (world size, k).
+    :param fig2_snr: SNR of Fig. 2 (not used on a binary channel).
+    :param base: base game parameters (world size, k, the channel and its parameters; ``pb`` is set by
+        ``pbs`` and ``fig2_pb``).
     :param workers: worker processes per point.
     :param progress: one progress bar for the whole job (evaluations done, reused ones included, and
         the time left at the pace so far).
     :param on_result: callback per evaluation.
-    :param zoo: a zoo index (:func:`read_zoo_index`) whose rows are drawn at the points they name.
+    :param zoo: a zoo index (:func:`read_zoo_index`) whose rows are drawn at the points they name (AWGN
+        only: the index names no channel).
     :param zoo_recipes: the index's recipes drawn.
     :param zoo_algos: the index's learners drawn.
     :param reuse: reuse the evaluations saved in ``out_dir/points/`` (False: evaluate every point again).
@@ -700,13 +872,36 @@ def make_curves(
         at least 10⁴ and at most 10⁶ episodes a point); part of each point's key.
     :param caps: another cap (a fixed rule: another count) for the schemes or specs it names, e.g.
         ``{"hc-search:info=shared": 10**8}`` (:func:`per_scheme_rules`).
+    :param pbs: Fig. 1's ``pb`` grid on a binary channel.
+    :param fig2_pb: Fig. 2's ``pb`` on a binary channel.
+    :param awgn_reference: on Rayleigh fading, also draw each scheme on AWGN at Fig. 1's SNRs (dashed;
+        the same episodes' treasures and noise), its rows in Fig. 1's CSV with ``channel`` awgn.
+    :param on_skip: called with ``(spec, reason)`` for each policy that refuses the channel.
+    :raises ValueError: (one line) a zoo index off AWGN, or no policy that runs on the channel.
     """
     from effcomm.policies import make_policy, shared_knowledge
 
     out = Path(out_dir)
     base = base or GuideScoutConfig()
+    if zoo is not None and base.channel != "awgn":
+        raise ValueError(
+            f"a zoo index's models are drawn on AWGN only (the index names no channel), not on "
+            f"{channel_words(base)}"
+        )
     zoo_rows = read_zoo_index(zoo, zoo_recipes, zoo_algos) if zoo is not None else []
-    fig1_jobs, fig2_jobs = figure_jobs(policies, zoo_rows, snrs, steps_list, fig1_steps, fig2_snr, base)
+    if base.channel != "awgn":  # builds every spec (a bad one fails at once), then asks it the channel
+        probe = fig1_configs(base, snrs, pbs, fig1_steps)[0]
+        refused = {spec: why for spec in policies if (why := channel_refusal(spec, probe))}
+        if refused and len(refused) == len(policies):
+            reasons = "; ".join(f"{spec} ({why})" for spec, why in refused.items())
+            raise ValueError(f"no policy runs on the {channel_words(base)} channel: {reasons}")
+        for spec, why in refused.items():
+            if on_skip is not None:
+                on_skip(spec, why)
+        policies = [spec for spec in policies if spec not in refused]
+    fig1_jobs, fig2_jobs = figure_jobs(
+        policies, zoo_rows, snrs, steps_list, fig1_steps, fig2_snr, base, pbs, fig2_pb, awgn_reference
+    )
     rule = stopping_rule(episodes, stopping)
     all_jobs = (*fig1_jobs, *fig2_jobs)
     job_rules = per_scheme_rules(rule, [(job[0], job[1]) for job in all_jobs], caps or {})
@@ -729,7 +924,7 @@ def make_curves(
                 result = load_point(points_dir, key) if reuse else None
                 if result is None:
                     if bar is not None:
-                        bar.set_postfix_str(f"{scheme} {cfg.snr_db:g} dB {cfg.steps_max} steps")
+                        bar.set_postfix_str(f"{scheme} {_where(cfg)} {cfg.steps_max} steps")
                     result = failure_probability(
                         spec, cfg, None, seed, stopping=rules[(spec, cfg)], workers=workers
                     )
@@ -748,28 +943,51 @@ def make_curves(
     fig1, fig2 = run(fig1_jobs), run(fig2_jobs)
     if bar is not None:
         bar.close()
+    fields = curves_fields(base)
+    stem1, stem2 = figure_stem(base, 1), figure_stem(base, 2)
     paths = {
-        "fig1_csv": atomic_write_text(out / "fig1.csv", points_csv(fig1)),
-        "fig2_csv": atomic_write_text(out / "fig2.csv", points_csv(fig2)),
+        "fig1_csv": atomic_write_text(out / f"{stem1}.csv", points_csv(fig1, fields)),
+        "fig2_csv": atomic_write_text(out / f"{stem2}.csv", points_csv(fig2, fields)),
     }
-    snr_axis = np.linspace(min(snrs), max(snrs), 61)
+    awgn = base.channel == "awgn"
+    on = "" if awgn else f" on {channel_words(base)}"
+    bounds1: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    bounds2: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    if awgn:
+        snr_axis = np.linspace(min(snrs), max(snrs), 61)
+        steps_axis = np.arange(min(steps_list), max(steps_list) + 1)
+        bounds1 = _bounds_vs_snr(snr_axis, fig1_steps, n_messages)
+        bounds2 = _bounds_vs_steps(steps_axis, fig2_snr, n_messages)
+    where2 = f"pb = {fig2_pb:g}" if base.channel in BINARY_CHANNELS else f"SNR = {fig2_snr:g} dB"
+    if base.channel == "rayleigh":
+        where2 = f"average SNR = {fig2_snr:g} dB"
+    # Off AWGN the rule goes to a second line, with why no converse is drawn.
+    rule_text = f", {label}" if awgn else f"\n{label}; no converse drawn (effcomm.limits bounds AWGN)"
     _plot(
         fig1,
-        "snr_db",
-        "SNR (dB)",
-        f"Fig. 1: P(fail), steps_max = {fig1_steps}, {label}",
-        _bounds_vs_snr(snr_axis, fig1_steps, n_messages),
-        out / "fig1.png",
+        fig1_axis(base),
+        _fig1_label(base),
+        f"Fig. 1{on}: P(fail), steps_max = {fig1_steps}{rule_text}",
+        bounds1,
+        out / f"{stem1}.png",
+        channel=base.channel,
     )
-    steps_axis = np.arange(min(steps_list), max(steps_list) + 1)
     _plot(
         fig2,
         "steps_max",
         "steps_max",
-        f"Fig. 2: P(fail), SNR = {fig2_snr:g} dB, {label}",
-        _bounds_vs_steps(steps_axis, fig2_snr, n_messages),
-        out / "fig2.png",
+        f"Fig. 2{on}: P(fail), {where2}{rule_text}",
+        bounds2,
+        out / f"{stem2}.png",
+        channel=base.channel,
     )
-    paths["fig1_png"] = out / "fig1.png"
-    paths["fig2_png"] = out / "fig2.png"
+    paths["fig1_png"] = out / f"{stem1}.png"
+    paths["fig2_png"] = out / f"{stem2}.png"
     return paths
+
+
+def _where(config: GuideScoutConfig) -> str:
+    """A point's place on Fig. 1's axis, for the progress bar: ``-3 dB`` or ``pb 0.05``."""
+    if config.channel in BINARY_CHANNELS:
+        return f"pb {config.pb:g}"
+    return f"{config.snr_db:g} dB"
