@@ -7,6 +7,12 @@ and its noise. On the CPU the actors run by default through :mod:`agents.rmaddpg
 products into preallocated buffers, the GRU's pointwise part compiled: ``inference=fused``); torch's own
 modules (``inference=torch``, any device, the path the committed figures were made with) remain an
 option, also of a checkpoint spec: ``PATH.zip:inference=torch``, ``PATH.zip:device=cuda``.
+A checkpoint trained on another channel than AWGN (its policy's ``channel``: Rayleigh, BSC, BEC) plays
+through torch's modules (the fused path is written for AWGN's inputs: two message reals in, one complex
+symbol out, no gain; ``inference=fused`` is refused for it in one line): the guide's ``bits`` reals on a
+binary channel, the scout reading the game's m̂ (and h with receiver CSI). It is played only on the channel
+it was trained for (:func:`agents.rmaddpg.rmaddpg.check_world`: name, fading, CSI and bits; the SNR and
+``pb`` may differ), as only in its world.
 An SNR-conditioned checkpoint (its observation space has
 ``snr_db``) is fed the SNR of the run: the config's ``snr_db`` in every row for a fixed SNR (no option
 needed: every scheme knows the configured SNR), or each row's SNR from the observations when the config
@@ -125,10 +131,16 @@ class RMADDPGBatchedPolicy:
         self.policy = policy
         self.name = name
         self.device = policy.device
+        awgn = getattr(policy, "channel_spec", {"name": "awgn"})["name"] == "awgn"
         if inference is None:
-            inference = "fused" if self.device.type == "cpu" else "torch"
+            inference = "fused" if self.device.type == "cpu" and awgn else "torch"
         if inference not in INFERENCE_MODES:
             raise ValueError(f"inference must be one of {', '.join(INFERENCE_MODES)}, got {inference!r}")
+        if inference == "fused" and not awgn:
+            raise ValueError(
+                f"inference=fused runs AWGN policies only; this one was trained on the "
+                f"{policy.channel_model.describe()} channel (use inference=torch)"
+            )
         if inference == "fused" and self.device.type != "cpu":
             raise ValueError(f"inference=fused runs on the CPU; the policy is on {self.device} (use torch)")
         if block_rows == "auto":
@@ -261,7 +273,8 @@ class RMADDPGBatchedPolicy:
         return a
 
     def guide(self, obs: GuideObservation) -> np.ndarray:
-        """π_θ1: complex messages ``(n,)`` (|m| ≤ 1) from o₁ = (p, g) and the guide's memory b₁."""
+        """π_θ1: complex messages ``(n,)`` (|m| ≤ 1) from o₁ = (p, g) and the guide's memory b₁ (a binary
+        channel's ``(n, bits)`` reals, whose signs the game sends)."""
         if self._fused is not None:
             return self._fused_guide(obs)
         snr = self._snr(obs.snr_db, obs.px.shape[0])
@@ -272,13 +285,23 @@ class RMADDPGBatchedPolicy:
                 x.shape[0],
             )
         m64 = m.cpu().numpy().astype(np.float64)
+        if self.policy.channel_model.bits:
+            return m64
         return m64[:, 0] + 1j * m64[:, 1]
 
     def scout(self, obs: ScoutObservation) -> np.ndarray:
         """π_θ2: steps ``(n, 2)`` in world units from o₂ = (m̂, p, ξ) and the scout's memory b₂ (never g)."""
         if self._fused is not None:
             return self._fused_scout(obs)
-        mhat = self._tensor([obs.mhat.real, obs.mhat.imag])
+        if self.policy.channel_model.bits:
+            mhat = torch.from_numpy(np.asarray(obs.mhat, dtype=np.float32)).to(self.device)
+        else:
+            mhat = self._tensor([obs.mhat.real, obs.mhat.imag])
+        gain: torch.Tensor | None = None
+        if self.policy.scout_reads_h:
+            if obs.h is None:
+                raise ValueError(f"checkpoint {self.name}'s scout reads the fading gain: the game gives none")
+            gain = self._tensor([obs.h.real, obs.h.imag])
         scout_obs = self._tensor([obs.px, obs.py, np.asarray(obs.xi, dtype=np.float64)])
         snr = self._snr(obs.snr_db, obs.px.shape[0])
         with torch.inference_mode():
@@ -288,6 +311,7 @@ class RMADDPGBatchedPolicy:
                     scout_obs[s],
                     self._b2[s],
                     snr_db=None if snr is None else snr[s],
+                    h=None if gain is None else gain[s],
                 ),
                 mhat.shape[0],
             )
@@ -391,12 +415,13 @@ def load_batched_policy(path: str | Path) -> RMADDPGBatchedPolicy:
 
     file, options = split_checkpoint_spec(path)
     device = resolve_device(options.get("device"))
-    inference = options.get("inference", "fused" if device.type == "cpu" else "torch")
-    if inference not in INFERENCE_MODES:
+    inference = options.get("inference")
+    if inference is not None and inference not in INFERENCE_MODES:
         raise ValueError(f"{path}: inference must be one of {', '.join(INFERENCE_MODES)}, got {inference!r}")
     if multiprocessing.parent_process() is not None:
         torch.set_num_threads(1)  # an evaluator worker: one thread each, the workers share the cores
     policy = _loaded_policy(file, device)
+    # Default: fused on the CPU for an AWGN policy, torch's modules otherwise (RMADDPGBatchedPolicy).
     return RMADDPGBatchedPolicy(policy, name=f"rmaddpg:{Path(file).name}", inference=inference)
 
 

@@ -33,6 +33,12 @@ the start of the unbudgeted one. Without ``--timesteps`` the run is the hyperpar
 start, the whole SHAC phase, then ``n_timesteps`` R-MADDPG steps). A run whose budget fits no update of
 any phase keeps its networks' initialisation and skips the final evaluation.
 
+The game's channel (``--channel``, ``--fading``, ``--no-csi``, ``--bits``, ``--pb``) is the config's,
+recorded in ``config.yml`` under ``env``; the policy stores it too (its ``channel`` keyword, from the env),
+and the warm start, SHAC and R-MADDPG's phase all train through that channel's differentiable layer. On a
+binary channel (``bsc``, ``bec``) the TensorBoard pictures (the guide's constellation, one episode's frame)
+are not drawn: its messages are signs, not points of the plane.
+
 Training episodes come from stream ``seed + 1_000_000`` and the in-training evaluation set from stream
 ``seed + 2_000_000``, so neither overlaps the final evaluation's episodes (seed ``seed + 3_000_000``).
 """
@@ -244,6 +250,21 @@ def init_networks(model: Any, source: Any, config: Any, name: str) -> None:
     model.policy.load_state_dict(theirs)
 
 
+def draws_pictures(config: Any) -> bool:
+    """Whether the evaluations log the constellation and rollout pictures: not on a binary channel, whose
+    messages are ``bits`` signs (the pictures draw complex symbols). :param config: the game."""
+    return getattr(config, "channel", "awgn") not in ("bsc", "bec")
+
+
+def rmaddpg_eval_callback(config: Any, **kwargs: Any) -> BatchedEvalCallback:
+    """The R-MADDPG phase's in-training evaluation, with the pictures where :func:`draws_pictures`.
+
+    :param config: the game. :param kwargs: :class:`~agents.callbacks.BatchedEvalCallback`'s others.
+    """
+    kwargs.setdefault("images", draws_pictures(config))
+    return BatchedEvalCallback(config, **kwargs)
+
+
 class RMADDPGTrainer(Trainer):
     """R-MADDPG's hooks of :class:`~agents.frontend.Trainer`: its hyperparameters, the warm start before
     SB3's ``learn`` (and its share of ``--timesteps``), ``--init-from`` and the warm start's own
@@ -251,7 +272,7 @@ class RMADDPGTrainer(Trainer):
 
     algo = "rmaddpg"
     hyperparams_file = HYPERPARAMS
-    eval_callback = BatchedEvalCallback
+    eval_callback = staticmethod(rmaddpg_eval_callback)
     final_eval_keys = ("episodes", "failures", "p_fail", "ci95")
 
     def __init__(self, args: argparse.Namespace) -> None:
@@ -551,7 +572,10 @@ def run_warm_start(
         )
         append_csv_row(csv_path, row)
         record_evaluation(logger, row)
-        record_pictures(logger, images, RMADDPGBatchedPolicy(model.policy), f"@ {update} warm-start updates")
+        if draws_pictures(config):
+            record_pictures(
+                logger, images, RMADDPGBatchedPolicy(model.policy), f"@ {update} warm-start updates"
+            )
         logger.dump(update)
         model.policy.set_training_mode(True)
         if args.verbose >= 1:
@@ -660,7 +684,8 @@ def run_shac(
             last[actors] = row
             if actors == "online":
                 record_evaluation(logger, row)
-                record_pictures(logger, images, RMADDPGBatchedPolicy(policy), f"@ {update} SHAC updates")
+                if draws_pictures(config):
+                    record_pictures(logger, images, RMADDPGBatchedPolicy(policy), f"@ {update} SHAC updates")
             else:
                 logger.record("eval_averaged/p_fail", row["p_fail"])
             if args.verbose >= 1:

@@ -13,7 +13,11 @@ unroll, ``starts`` marks the steps where a new episode began inside the window (
 memories there), and the learner replays the window through time (:mod:`agents.rmaddpg.sequences`).
 
 An SNR-conditioned policy's observation space has ``snr_db`` too: the buffer then stores it (and the next
-step's) in two more columns; a space without it gives the same rows as before.
+step's) in two more columns; a space without it gives the same rows as before. The channel's realisation is
+stored as the observation has it, widths from the space: the noise z (``noise``), or a binary channel's
+mask (``flips`` / ``erasures``, ``bits`` columns) in the same place, and on a fading channel the gain
+``h`` (and the next step's) in two more columns after everything else; an AWGN space gives the same rows
+as before.
 
 All fields of a transition live in one row of a single float32 array, so sampling a mini-batch is one
 gather; the samples are returned as views (no copies) into the gathered block.
@@ -41,7 +45,7 @@ class RecurrentReplaySamples(NamedTuple):
 
     guide_obs: torch.Tensor  # o₁⁽ᵗ⁾ = (p, g), (B, 4)
     scout_obs: torch.Tensor  # (p, ξ), (B, 3)
-    noise: torch.Tensor  # ε⁽ᵗ⁾, (B, 2)
+    noise: torch.Tensor  # the realisation entry at t: z (B, 2), or a binary channel's mask (B, bits)
     actions: torch.Tensor  # (m, a/k), (B, 4)
     rewards: torch.Tensor  # (B,)
     dones: torch.Tensor  # (B,) 1 if terminal (not a time-out, when handled)
@@ -52,13 +56,19 @@ class RecurrentReplaySamples(NamedTuple):
     next_hidden: torch.Tensor  # (B, 2 + n_critics, gru) at t+1
     snr_db: torch.Tensor | None = None  # (B, 1) the episode's SNR (SNR-conditioned spaces only)
     next_snr_db: torch.Tensor | None = None
+    h: torch.Tensor | None = None  # (B, 2) the fading gain (fading channels only)
+    next_h: torch.Tensor | None = None
     # Windows (:meth:`RecurrentReplayBuffer.sample_sequences`): every field is (T, B, ·), and
     starts: torch.Tensor | None = None  # (T, B) 1 where a new episode begins at step t > 0 of the window
+    key: str = "noise"  # the observation's name of ``noise``: "noise", "flips" or "erasures"
 
     @property
     def obs(self) -> dict[str, torch.Tensor]:
-        """The observations at t as the policy reads them (``guide``, ``scout``, ``noise``[, ``snr_db``])."""
-        out = {"guide": self.guide_obs, "scout": self.scout_obs, "noise": self.noise}
+        """The observations at t as the policy reads them (``guide``, ``scout``, the realisation entry[,
+        ``h``][, ``snr_db``])."""
+        out = {"guide": self.guide_obs, "scout": self.scout_obs, self.key: self.noise}
+        if self.h is not None:
+            out["h"] = self.h
         if self.snr_db is not None:
             out["snr_db"] = self.snr_db
         return out
@@ -66,7 +76,9 @@ class RecurrentReplaySamples(NamedTuple):
     @property
     def next_obs(self) -> dict[str, torch.Tensor]:
         """The observations at t+1, like :attr:`obs`."""
-        out = {"guide": self.next_guide_obs, "scout": self.next_scout_obs, "noise": self.next_noise}
+        out = {"guide": self.next_guide_obs, "scout": self.next_scout_obs, self.key: self.next_noise}
+        if self.next_h is not None:
+            out["h"] = self.next_h
         if self.next_snr_db is not None:
             out["snr_db"] = self.next_snr_db
         return out
@@ -107,7 +119,11 @@ class RecurrentReplayBuffer(BaseBuffer):
         self.hidden_size = hidden_size
         self.n_memories = 2 + int(n_critics)
         self.optimize_memory_usage = False
-        obs_dims = {key: int(observation_space[key].shape[0]) for key in ("guide", "scout", "noise")}  # type: ignore[index]
+        keys = observation_space.spaces
+        #: The observation's realisation entry: ``noise``, or a binary channel's ``flips`` / ``erasures``.
+        self.key = next((k for k in ("noise", "flips", "erasures") if k in keys), "noise")
+        obs_dims = {key: int(observation_space[key].shape[0]) for key in ("guide", "scout", self.key)}  # type: ignore[index]
+        obs_dims["noise"] = obs_dims[self.key]
         action_dim = int(action_space.shape[0])
         self.dims = {
             "guide_obs": obs_dims["guide"],
@@ -127,6 +143,9 @@ class RecurrentReplayBuffer(BaseBuffer):
         if self.observe_snr:
             snr_dim = int(observation_space["snr_db"].shape[0])  # type: ignore[index]
             self.dims.update(snr_db=snr_dim, next_snr_db=snr_dim)
+        self.fading = "h" in keys
+        if self.fading:
+            self.dims.update(h=2, next_h=2)
         self.slices: dict[str, slice] = {}
         start = 0
         for name, dim in self.dims.items():
@@ -161,7 +180,7 @@ class RecurrentReplayBuffer(BaseBuffer):
         s = self.slices
         row[:, s["guide_obs"]] = obs["guide"]
         row[:, s["scout_obs"]] = obs["scout"]
-        row[:, s["noise"]] = obs["noise"]
+        row[:, s["noise"]] = obs[self.key]
         row[:, s["actions"]] = action
         row[:, s["rewards"]] = np.asarray(reward).reshape(-1, 1)
         done = np.asarray(done, dtype=np.float32)
@@ -172,12 +191,15 @@ class RecurrentReplayBuffer(BaseBuffer):
         row[:, s["dones"]] = done.reshape(-1, 1)
         row[:, s["next_guide_obs"]] = next_obs["guide"]
         row[:, s["next_scout_obs"]] = next_obs["scout"]
-        row[:, s["next_noise"]] = next_obs["noise"]
+        row[:, s["next_noise"]] = next_obs[self.key]
         row[:, s["hidden"]] = np.asarray(hidden).reshape(self.n_envs, -1)
         row[:, s["next_hidden"]] = np.asarray(next_hidden).reshape(self.n_envs, -1)
         if self.observe_snr:
             row[:, s["snr_db"]] = obs["snr_db"]
             row[:, s["next_snr_db"]] = next_obs["snr_db"]
+        if self.fading:
+            row[:, s["h"]] = obs["h"]
+            row[:, s["next_h"]] = next_obs["h"]
         self.pos += 1
         if self.pos == self.buffer_size:
             self.full = True
@@ -214,17 +236,19 @@ class RecurrentReplayBuffer(BaseBuffer):
         oldest = self.pos if self.full else 0  # logical step 0: the oldest one stored
         steps = (oldest + first[None, :] + np.arange(length)[:, None]) % self.buffer_size  # (T, B)
         samples = self._get_samples((steps * self.n_envs + env[None, :]).reshape(-1))
-        fields: dict[str, torch.Tensor | None] = {
-            name: None if value is None else value.reshape(length, n_windows, *value.shape[1:])
+        fields: dict[str, Any] = {
+            name: value.reshape(length, n_windows, *value.shape[1:])
+            if isinstance(value, torch.Tensor)
+            else value
             for name, value in samples._asdict().items()
         }
         ends = torch.from_numpy(self.data[steps, env[None, :], self.slices["ends"].start]).to(self.device)
         fields["starts"] = torch.cat((torch.zeros_like(ends[:1]), ends[:-1]), dim=0)
-        return RecurrentReplaySamples(**fields)  # type: ignore[arg-type]
+        return RecurrentReplaySamples(**fields)
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> RecurrentReplaySamples:  # type: ignore[override]
         block = torch.from_numpy(self.data.reshape(-1, self.row_size)[batch_inds]).to(self.device)
-        fields = {}
+        fields: dict[str, Any] = {}
         for name, sl in self.slices.items():
             if name == "ends":
                 continue
@@ -234,4 +258,4 @@ class RecurrentReplayBuffer(BaseBuffer):
             elif name in ("hidden", "next_hidden"):
                 value = value.reshape(-1, self.n_memories, self.hidden_size)
             fields[name] = value
-        return RecurrentReplaySamples(**fields)
+        return RecurrentReplaySamples(**fields, key=self.key)

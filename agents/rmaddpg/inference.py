@@ -22,6 +22,12 @@ the core's cache:
   tanh and mapping into the unit disk (:func:`guide_head`, :func:`scout_head`) compiled too, reading and
   writing the game's float64 arrays directly.
 
+The fused path is written for the AWGN channel's actors: a guide with two outputs mapped into the unit
+disk, a scout reading (Re m̂, Im m̂, p, ξ[, SNR]). A policy trained on another channel (Rayleigh, whose scout
+may read the gain h; the binary channels, whose guide sends ``bits`` reals and whose scout reads ``bits``
+received values) plays through torch's modules instead: :class:`agents.loading.RMADDPGBatchedPolicy` picks
+``inference=torch`` for it and refuses ``inference=fused`` in one line.
+
 A row's products do not depend on the other rows of its call when the call has at least
 :data:`MIN_ROWS` rows and MKL runs it on one thread (MKL takes other kernels for one to three rows, and
 with several threads it splits calls of 5 to 11 rows into such pieces): sub-blocks never have fewer, a

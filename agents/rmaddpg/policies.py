@@ -5,21 +5,37 @@ activations, followed by a linear head; the actors' heads end in ``tanh``.
 
 * Guide actor π_θ1(o₁, b₁): o₁ = (p, g), normalized inside the network by the world size (plus the
   displacement g − p in world and step units, a fixed function of o₁); its two tanh outputs are mapped
-  smoothly into the unit disk (|m| ≤ 1, the per-use power constraint of Sec. III).
-* Channel: :class:`effcomm.torch_channel.ChannelLayer`, ``m̂ = P(m) + z`` with the environment's noise
-  realisation z (``obs["noise"]``, already scaled by the environment's σ_z), so that gradients flow from
-  the scout back into the guide (Eq. 13). The policy holds no SNR: the environment owns the channel.
-* Scout actor π_θ2(o₂, b₂): o₂ = (Re m̂, Im m̂, p normalized, ξ) — structurally never g; with
-  ``context=False`` ξ is not an input (the paper's ablation). Its tanh output is ``a/k``, i.e. the step
-  ``a ∈ [−k, k]²`` in units of k (the env's action convention).
+  smoothly into the unit disk (|m| ≤ 1, the per-use power constraint of Sec. III). On a binary channel
+  (``bsc`` / ``bec``) it has ``bits`` tanh outputs, the reals whose signs are sent.
+* Channel: :class:`effcomm.torch_channel.ChannelLayer` built from the environment's channel: exactly
+  ``Channel.apply(m, realisation, xp=torch)`` with the realisation the observation carries (the noise z,
+  ``obs["noise"]``, already scaled by the environment's σ_z; the gain ``obs["h"]`` on Rayleigh; the mask
+  ``obs["flips"]`` / ``obs["erasures"]`` on a binary channel), so that gradients flow from the scout back
+  into the guide (Eq. 13). The policy holds no SNR: the environment owns the channel.
+* Scout actor π_θ2(o₂, b₂): o₂ = (m̂, p normalized, ξ) — structurally never g; m̂ is (Re m̂, Im m̂), or
+  the ``bits`` received values of a binary channel; on Rayleigh with receiver CSI (``csi=True``, and only
+  then) o₂ also holds the gain (Re h, Im h) after m̂. With ``context=False`` ξ is not an input (the
+  paper's ablation). Its tanh output is ``a/k``, i.e. the step ``a ∈ [−k, k]²`` in units of k (the env's
+  action convention).
 * Critic Q_φ(s, m, a, h) (Eq. 12): the full state (p, g, the same displacement features, ξ) and both
-  agents' actions, with its own GRU memory h. With ``n_critics=2`` (TD3's clipped double-Q, an option
+  agents' actions, with its own GRU memory h. On Rayleigh the state includes the channel's gain
+  (Re h, Im h), with or without receiver CSI: the critic is centralized (it is used only in training), and
+  the gain is part of the state the return depends on (a block-fading gain holds for the whole episode
+  and sets how well every later message is received). It does not read the per-step noise z or the
+  binary masks: they are drawn afresh every step, and their effect on this step is in the actions it
+  values (``critic_mhat`` adds the received m̂ itself). With ``n_critics=2`` (TD3's clipped double-Q, an option
   beyond the paper) a second critic of the same shape reads the same input; h is then both critics'
   memories side by side, ``(n, 2·gru_size)``.
 * SNR-conditioned variant: when the observation space has ``"snr_db"`` (``GuideScoutConfig.observe_snr``),
   the episode's SNR, divided by :data:`SNR_SCALE`, is one more input of the guide, the scout and the
   critic (a system parameter both ends may know; the scout still never sees g or z). Checkpoints whose
   space lacks it are built, and play, exactly as before.
+
+How the policy knows its channel: the ``channel`` keyword (:func:`effcomm.torch_channel.channel_spec`
+of the environment's channel: ``name`` and ``fading``/``csi`` or ``bits``/``pb``), which
+:class:`~agents.rmaddpg.RMADDPG` fills in from the env's config and which is saved with the checkpoint
+(CSI cannot be read from the observation space; the space is checked against it). A checkpoint without it
+is an AWGN policy (the paper's).
 
 Hidden states are ``(n, gru_size)`` tensors; a GRU step returns the new state, which is also the input of
 the head (the GRU output *is* its state).
@@ -37,7 +53,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from effcomm.torch_channel import ChannelLayer, project_disk
+from effcomm.torch_channel import RELAXATIONS, ChannelLayer, channel_from_spec, channel_spec, project_disk
 
 #: The SNR feature is ``snr_db / SNR_SCALE`` (about [−1, 0.5] over Fig. 1's −10 … 5 dB).
 SNR_SCALE = 10.0
@@ -120,6 +136,14 @@ class RMADDPGPolicy(BasePolicy):
         (:class:`~effcomm.torch_channel.ChannelLayer` ``gradient=False``): the guide then learns only from
         the critic's direct dependence on m (the joint action), and a warm start through the unrolled game
         does not train it at all.
+    :param channel: the environment's channel as :func:`effcomm.torch_channel.channel_spec` (None: AWGN);
+        checked against the observation space.
+    :param binary_relaxation: the binary channels' gradient through the sign, ``"gumbel"`` (the default: a
+        relaxed channel with temperature, see :mod:`effcomm.torch_channel`) or ``"ste"`` (straight-through,
+        the identity's). The forward value is the game's m̂ either way. Unused on complex channels. The
+        default is the one whose warm start learned faster on the small world's 8-bit BSC at the same end
+        point (``docs/results/learners/channels-small.md``).
+    :param gumbel_temperature: τ of the ``gumbel`` relaxation.
     :param n_critics: 1 (the paper) or 2 (TD3's clipped double-Q: Eq. 12's target takes the smaller of
         the two target critics' values, both critics regress on it, the actors follow the first).
     :param net_arch: feed-forward widths before each GRU cell (Table I: ``[64, 64]``).
@@ -145,6 +169,9 @@ class RMADDPGPolicy(BasePolicy):
         context: bool = True,
         critic_mhat: bool = False,
         channel_gradient: bool = True,
+        channel: dict[str, Any] | None = None,
+        binary_relaxation: str = "gumbel",
+        gumbel_temperature: float = 0.5,
         n_critics: int = 1,
         net_arch: list[int] | tuple[int, ...] = (64, 64),
         gru_size: int = 64,
@@ -185,6 +212,22 @@ class RMADDPGPolicy(BasePolicy):
         #: The networks take the episode's SNR (the observation space has ``snr_db``).
         self.observe_snr = "snr_db" in observation_space.spaces
         self.register_buffer("world", torch.tensor([self.height, self.width], dtype=torch.float32))
+        #: The environment's channel (its stored parameters; the layer's numbers need no SNR).
+        self.channel_model = channel_from_spec(channel)
+        self.channel_spec = channel_spec(self.channel_model)
+        if binary_relaxation not in RELAXATIONS:
+            raise ValueError(
+                f"binary_relaxation must be one of {', '.join(RELAXATIONS)}, got {binary_relaxation!r}"
+            )
+        self.binary_relaxation = binary_relaxation
+        self.gumbel_temperature = float(gumbel_temperature)
+        #: The observation's realisation entry (``noise``, ``flips`` or ``erasures``) and the message width.
+        self.realisation_key = self.channel_model.realisation_key
+        self.message_dim = self.channel_model.bits or 2
+        #: The observation has the fading gain ``h`` (Rayleigh); the scout reads it only with CSI.
+        self.fading = self.channel_model.fading is not None
+        self.scout_reads_h = self.fading and self.channel_model.csi
+        self._check_space(observation_space, action_space)
 
         def net(in_dim: int, out_dim: int, squash: bool) -> RecurrentNet:
             return RecurrentNet(in_dim, out_dim, self.net_arch, self.gru_size, squash, self.negative_slope)
@@ -193,22 +236,26 @@ class RMADDPGPolicy(BasePolicy):
         guide_dim = int(guide_space.shape[0])
         scout_space = observation_space["scout"]
         state_in = int(self.state_features(torch.zeros((1, guide_dim))).shape[1])
-        mhat_dim = int(observation_space["noise"].shape[0])  # type: ignore[index]
+        mhat_dim = self.message_dim
         guide_in = state_in
+        h0 = torch.zeros((1, 2)) if self.scout_reads_h else None
         scout_in = int(
-            self.scout_features(torch.zeros((1, mhat_dim)), torch.zeros((1, 2)), torch.zeros((1, 1))).shape[1]
+            self.scout_features(
+                torch.zeros((1, mhat_dim)), torch.zeros((1, 2)), torch.zeros((1, 1)), h0
+            ).shape[1]
         )
         critic_in = state_in + 1 + int(action_space.shape[0]) + (mhat_dim if self.critic_mhat else 0)
+        critic_in += 2 if self.fading else 0
         if self.observe_snr:
             snr_in = int(self.snr_features(torch.zeros((1, 1))).shape[1])
             guide_in, scout_in, critic_in = guide_in + snr_in, scout_in + snr_in, critic_in + snr_in
         assert scout_space.shape is not None and scout_space.shape[0] == 3, (
             "scout observation is (p_x, p_y, ξ)"
         )
-        self.guide_net = net(guide_in, 2, True)
+        self.guide_net = net(guide_in, mhat_dim, True)
         self.scout_net = net(scout_in, 2, True)
         self.critic_net = net(critic_in, 1, False)
-        self.guide_target = net(guide_in, 2, True)
+        self.guide_target = net(guide_in, mhat_dim, True)
         self.scout_target = net(scout_in, 2, True)
         self.critic_target = net(critic_in, 1, False)
         if self.n_critics == 2:
@@ -217,8 +264,36 @@ class RMADDPGPolicy(BasePolicy):
         for online, target in self.target_pairs():
             target.load_state_dict(online.state_dict())
             target.requires_grad_(False)
-        self.channel = ChannelLayer(gradient=self.channel_gradient)
+        self.channel = ChannelLayer(
+            gradient=self.channel_gradient,
+            channel=None if self.channel_spec["name"] == "awgn" else self.channel_model,
+            relaxation=self.binary_relaxation,
+            temperature=self.gumbel_temperature,
+        )
         self._build(lr_schedule)
+
+    def _check_space(self, observation_space: spaces.Dict, action_space: spaces.Box) -> None:
+        """One-line ``ValueError`` where the spaces are not those of the policy's channel (its realisation
+        entry and width, ``h`` exactly on a fading channel, the action's width)."""
+        keys = set(observation_space.spaces)
+        space = observation_space.spaces.get(self.realisation_key)
+        width = 2 if self.realisation_key == "noise" else self.message_dim
+        what = self.channel_model.describe()
+        if space is None or space.shape != (width,):
+            raise ValueError(
+                f"the policy's channel is {what} but the observation space has no {self.realisation_key!r} "
+                f"entry of width {width} (entries: {', '.join(sorted(keys))}); give the env's channel"
+            )
+        if ("h" in keys) != self.fading:
+            raise ValueError(
+                f"the policy's channel is {what} but the observation space "
+                f"{'has' if 'h' in keys else 'has no'} fading gain 'h'; give the env's channel"
+            )
+        if action_space.shape != (self.message_dim + 2,):
+            raise ValueError(
+                f"the policy's channel is {what}: the joint action has {self.message_dim + 2} entries, "
+                f"the action space {action_space.shape}"
+            )
 
     def _build(self, lr_schedule: Schedule) -> None:
         actor_params = [*self.guide_net.parameters(), *self.scout_net.parameters()]
@@ -254,6 +329,9 @@ class RMADDPGPolicy(BasePolicy):
             context=self.context,
             critic_mhat=self.critic_mhat,
             channel_gradient=self.channel_gradient,
+            channel=dict(self.channel_spec),
+            binary_relaxation=self.binary_relaxation,
+            gumbel_temperature=self.gumbel_temperature,
             n_critics=self.n_critics,
             net_arch=list(self.net_arch),
             gru_size=self.gru_size,
@@ -275,12 +353,22 @@ class RMADDPGPolicy(BasePolicy):
         scaled = (2.0 * p / self.world - 1.0, 2.0 * g / self.world - 1.0)
         return torch.cat((*scaled, d / self.world, torch.clamp(d / self.k, -1, 1)), dim=1)
 
-    def scout_features(self, mhat: torch.Tensor, p: torch.Tensor, xi: torch.Tensor) -> torch.Tensor:
-        """o₂ = (Re m̂, Im m̂, p scaled to [−1, 1], ξ): ``(n, 5)`` (``(n, 4)`` without context).
+    def scout_features(
+        self, mhat: torch.Tensor, p: torch.Tensor, xi: torch.Tensor, h: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """o₂ = (Re m̂, Im m̂, p scaled to [−1, 1], ξ): ``(n, 5)`` (``(n, 4)`` without context); a binary
+        channel's ``bits`` received values in place of (Re m̂, Im m̂); with receiver CSI (Re h, Im h) after m̂.
 
-        :param mhat: ``(n, 2)`` received symbol. :param p: ``(n, 2)`` position. :param xi: ``(n, 1)``.
+        :param mhat: ``(n, 2)`` (or ``(n, bits)``) received symbol. :param p: ``(n, 2)`` position.
+        :param xi: ``(n, 1)``. :param h: ``(n, 2)`` the gain the scout is told (CSI only; else unused).
+        :raises ValueError: a policy with CSI given no h.
         """
-        parts = [mhat, 2.0 * p / self.world - 1.0]
+        parts = [mhat]
+        if self.scout_reads_h:
+            if h is None:
+                raise ValueError("this scout reads the fading gain (receiver CSI): give h (obs['h'])")
+            parts.append(h.to(mhat.dtype))
+        parts.append(2.0 * p / self.world - 1.0)
         if self.context:
             parts.append(xi)
         return torch.cat(parts, dim=1)
@@ -311,13 +399,16 @@ class RMADDPGPolicy(BasePolicy):
         target: bool = False,
         snr_db: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """π_θ1(o₁, b₁): message ``m`` ``(n, 2)`` inside the unit disk, and the new memory b₁.
+        """π_θ1(o₁, b₁): message ``m`` ``(n, 2)`` inside the unit disk (a binary channel's ``(n, bits)``
+        reals in [−1, 1]), and the new memory b₁.
 
         :param guide_obs: ``(n, 4)`` = (p, g). :param b1: ``(n, gru)``. :param target: use θ1⁻.
         :param snr_db: ``(n, 1)`` episode SNRs in dB (required by an SNR-conditioned policy, else unused).
         """
         x = self._with_snr(self.state_features(guide_obs), snr_db)
         out, b1_new = (self.guide_target if target else self.guide_net)(x, b1)
+        if self.channel_model.bits:
+            return out, b1_new
         return square_to_disk(out), b1_new
 
     def scout(
@@ -327,14 +418,16 @@ class RMADDPGPolicy(BasePolicy):
         b2: torch.Tensor,
         target: bool = False,
         snr_db: torch.Tensor | None = None,
+        h: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """π_θ2(o₂, b₂): step ``a/k`` ``(n, 2)`` in ``[−1, 1]²`` and the new memory b₂. Never sees g.
 
-        :param mhat: ``(n, 2)`` received symbol. :param scout_obs: ``(n, 3)`` = (p, ξ) from the env.
-        :param b2: ``(n, gru)``. :param target: use θ2⁻.
+        :param mhat: ``(n, 2)`` received symbol (``(n, bits)`` on a binary channel).
+        :param scout_obs: ``(n, 3)`` = (p, ξ) from the env. :param b2: ``(n, gru)``. :param target: use θ2⁻.
         :param snr_db: ``(n, 1)`` episode SNRs in dB (required by an SNR-conditioned policy, else unused).
+        :param h: ``(n, 2)`` the fading gain, read by a scout with receiver CSI only.
         """
-        x = self._with_snr(self.scout_features(mhat, scout_obs[:, 0:2], scout_obs[:, 2:3]), snr_db)
+        x = self._with_snr(self.scout_features(mhat, scout_obs[:, 0:2], scout_obs[:, 2:3], h), snr_db)
         return (self.scout_target if target else self.scout_net)(x, b2)
 
     def critic(
@@ -372,7 +465,10 @@ class RMADDPGPolicy(BasePolicy):
         """
         parts = [self.state_features(obs["guide"]), obs["scout"][:, 2:3], action]
         if self.critic_mhat:
-            parts.append(self.channel(action[:, 0:2], obs["noise"]))
+            m, z, gain = action[:, : self.message_dim], obs[self.realisation_key], obs.get("h")
+            parts.append(self.channel(m, z) if gain is None else self.channel(m, z, gain))
+        if self.fading:
+            parts.append(obs["h"])
         x = self._with_snr(torch.cat(parts, dim=1), obs.get("snr_db"))
         nets = self.critics(target)[: 1 if first_only else None]
         if len(nets) == 1:
@@ -390,7 +486,8 @@ class RMADDPGPolicy(BasePolicy):
         generator: np.random.Generator | None = None,
         smoothing: tuple[float, float] = (0.0, 0.5),
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Guide → channel (with the env's noise z) → scout; returns the joint action ``(n, 4)``, b₁', b₂'.
+        """Guide → channel (with the env's realisation) → scout; returns the joint action ``(n, 4)`` (a
+        binary channel's ``(n, bits + 2)``), b₁', b₂'.
 
         With ``sigma > 0`` the exploration noise of Eq. (14), ``w ~ N(0, σ²)``, is added to both agents'
         actions *before* the scout observes the message (so m̂ is what the env will deliver): the noisy
@@ -406,22 +503,31 @@ class RMADDPGPolicy(BasePolicy):
         """
         snr_db = obs.get("snr_db")
         m, b1_new = self.guide(obs["guide"], b1, target, snr_db=snr_db)
+        d = self.message_dim
         w: torch.Tensor | None = None
         if sigma > 0.0:
             assert generator is not None, "exploration noise needs a generator"
-            w = sigma * torch.from_numpy(generator.standard_normal((m.shape[0], 4)).astype(np.float32)).to(
-                m.device
-            )
+            w = sigma * torch.from_numpy(
+                generator.standard_normal((m.shape[0], d + 2)).astype(np.float32)
+            ).to(m.device)
         elif smoothing[0] > 0.0:
             w = torch.clamp(
-                smoothing[0] * torch.randn((m.shape[0], 4), device=m.device), -smoothing[1], smoothing[1]
+                smoothing[0] * torch.randn((m.shape[0], d + 2), device=m.device), -smoothing[1], smoothing[1]
             )
         if w is not None:
-            m = project_disk(torch.clamp(m + w[:, 0:2], -1.0, 1.0))
-        mhat = self.channel(m, obs["noise"])
-        a, b2_new = self.scout(mhat, obs["scout"], b2, target, snr_db=snr_db)
+            m = torch.clamp(m + w[:, 0:d], -1.0, 1.0)
+            if not self.channel_model.bits:
+                m = project_disk(m)
+        h = obs.get("h")
+        # (An AWGN policy calls its channel layer with the noise alone, as before channels were named.)
+        mhat = (
+            self.channel(m, obs[self.realisation_key])
+            if h is None
+            else self.channel(m, obs[self.realisation_key], h)
+        )
+        a, b2_new = self.scout(mhat, obs["scout"], b2, target, snr_db=snr_db, h=h)
         if w is not None:
-            a = torch.clamp(a + w[:, 2:4], -1.0, 1.0)
+            a = torch.clamp(a + w[:, d : d + 2], -1.0, 1.0)
         return torch.cat((m, a), dim=1), b1_new, b2_new
 
     def initial_hidden(self, n: int) -> Hidden:
@@ -431,8 +537,11 @@ class RMADDPGPolicy(BasePolicy):
 
     # -- SB3 API ---------------------------------------------------------------------------------
     def obs_keys(self) -> tuple[str, ...]:
-        """The observation entries the networks read (``snr_db`` too when SNR-conditioned)."""
-        return ("guide", "scout", "noise", "snr_db") if self.observe_snr else ("guide", "scout", "noise")
+        """The observation entries the networks read: ``guide``, ``scout``, the channel's realisation
+        (``noise``, or ``flips`` / ``erasures``), ``h`` on a fading channel, ``snr_db`` when
+        SNR-conditioned."""
+        keys = ("guide", "scout", self.realisation_key, *(("h",) if self.fading else ()))
+        return (*keys, "snr_db") if self.observe_snr else keys
 
     def _obs_tensors(self, observation: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
         """Batched float32 tensors of the entries of :meth:`obs_keys`.

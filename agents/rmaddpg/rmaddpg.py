@@ -19,6 +19,11 @@ the target takes the smaller target critic, both critics regress on it), target-
 delayed actor updates (``target_policy_noise``, ``policy_delay``), and R2D2-style sequence replay with
 burn-in and back-propagation through time (``sequence_length``, ``burn_in``; :mod:`agents.rmaddpg.
 sequences`).
+
+On every channel of :mod:`effcomm.channel` the same steps run with that channel's realisation in place of
+ε (the gain h too on Rayleigh; the flip or erasure mask on a binary channel, whose message is ``bits``
+reals) through the policy's channel layer, ``Channel.apply(m, realisation, xp=torch)``
+(:mod:`agents.rmaddpg.policies`); the replay buffer stores the realisation keys the observation has.
 """
 
 from __future__ import annotations
@@ -51,14 +56,39 @@ SelfRMADDPG = TypeVar("SelfRMADDPG", bound="RMADDPG")
 WORLD_KEYS = ("height", "width", "k", "context")
 
 
-def check_world(world: Any, config: Any, what: str) -> None:
-    """One-line ``ValueError`` if a policy's world (H, W, k, context) differs from the game's config.
+def config_channel_spec(config: Any) -> dict[str, Any]:
+    """The :func:`~effcomm.torch_channel.channel_spec` of a game config's channel (what a policy stores).
 
-    :param world: a mapping or object with (some of) :data:`WORLD_KEYS` (the policy's kwargs or the policy).
+    :param config: a :class:`~effcomm.envs.config.GuideScoutConfig`.
+    """
+    from effcomm.channel import make_channel
+    from effcomm.torch_channel import channel_spec
+
+    return channel_spec(make_channel(config))
+
+
+def check_world(world: Any, config: Any, what: str) -> None:
+    """One-line ``ValueError`` if a policy's world (H, W, k, context) or channel differs from the game's
+    config. The channel's name, fading, CSI and bits must agree; its SNR and ``pb`` may differ (operating
+    points: the environment applies the channel). A policy without a stored channel is an AWGN policy.
+
+    :param world: a mapping or object with (some of) :data:`WORLD_KEYS` and ``channel`` (the policy's
+        kwargs, where an absent ``channel`` is not checked, or the policy, whose ``channel_spec`` is).
     :param config: the env's :class:`~effcomm.envs.config.GuideScoutConfig`.
     :param what: how to name the policy in the message.
     """
+    from effcomm.torch_channel import channel_from_spec, channel_spec, same_channel
+
     get = world.get if isinstance(world, dict) else (lambda key, default=None: getattr(world, key, default))
+    mine = world.get("channel") if isinstance(world, dict) else getattr(world, "channel_spec", None)
+    if mine is not None or not isinstance(world, dict):
+        ours = channel_spec(channel_from_spec(mine))
+        theirs = config_channel_spec(config)
+        if same_channel(ours, theirs):
+            raise ValueError(
+                f"{what} was trained on the {channel_from_spec(ours).describe()} channel, the env's is "
+                f"{channel_from_spec(theirs).describe()}"
+            )
     diffs = []
     for key in WORLD_KEYS:
         mine, theirs = get(key, None), getattr(config, key)
@@ -245,9 +275,11 @@ class RMADDPG(OffPolicyAlgorithm):
 
     # -- set-up ----------------------------------------------------------------------------------
     def _setup_model(self) -> None:
-        """Fill the policy's world arguments from the env's config (refusing a checkpoint or explicit
-        ``policy_kwargs`` whose world differs), build buffer and networks. The SNR is not a policy
-        argument: the environment owns the channel and hands its noise to the policy."""
+        """Fill the policy's world arguments and, on a channel other than AWGN, its ``channel`` (the
+        config's :func:`~effcomm.torch_channel.channel_spec`, saved with the checkpoint) from the env's
+        config (refusing a checkpoint or explicit ``policy_kwargs`` whose world or channel differs), build
+        buffer and networks. The SNR is not a policy argument: the environment owns the channel and hands
+        its realisation to the policy."""
         self.policy_kwargs.pop("snr_db", None)  # stored by checkpoints from before the env owned σ_z
         if self.env is not None:
             try:
@@ -258,6 +290,8 @@ class RMADDPG(OffPolicyAlgorithm):
                 check_world(self.policy_kwargs, config, "the model")
                 for key in WORLD_KEYS:
                     self.policy_kwargs.setdefault(key, getattr(config, key))
+                if getattr(config, "channel", "awgn") != "awgn":  # an AWGN policy's kwargs stay as they were
+                    self.policy_kwargs.setdefault("channel", config_channel_spec(config))
         self.replay_buffer_kwargs.setdefault("hidden_size", self.policy_kwargs.get("gru_size", 64))
         self.replay_buffer_kwargs.setdefault("n_critics", self.policy_kwargs.get("n_critics", 1))
         super()._setup_model()
@@ -536,7 +570,8 @@ class RMADDPG(OffPolicyAlgorithm):
         """
         action, _, _ = self.policy.joint_actor(obs, b1, b2)
         if detach_message:
-            action = torch.cat((action[:, 0:2].detach(), action[:, 2:4]), dim=1)
+            d = self.policy.message_dim
+            action = torch.cat((action[:, 0:d].detach(), action[:, d:]), dim=1)
         q, _ = self.policy.critic_values(obs, action, h, first_only=True)
         return -q.mean()
 

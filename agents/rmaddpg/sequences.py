@@ -33,7 +33,7 @@ from agents.rmaddpg.policies import Hidden, RMADDPGPolicy
 class Unrolled(NamedTuple):
     """What one pass over steps of the windows gives (each stacked over those steps, first axis T')."""
 
-    actions: torch.Tensor  # (T', B, 4) the actors' joint actions ((0, B, 4) when the actors did not run)
+    actions: torch.Tensor  # (T', B, A) the actors' joint actions ((0, B, A) when the actors did not run)
     values: torch.Tensor  # (T', B, C) the critics' values of the stored actions ((0, B, C) likewise)
     before: Hidden  # the memories before each step: b₁, b₂ (T', B, G), h (T', B, C·G)
     after: Hidden  # the memories after each step, the same shapes
@@ -116,5 +116,8 @@ def unroll(
         return Hidden(*(torch.stack(parts) for parts in zip(*memories, strict=True)))
 
     return Unrolled(
-        stack(actions, 4), stack(values, policy.n_critics), stack_memories(before), stack_memories(after)
+        stack(actions, d.actions.shape[-1]),
+        stack(values, policy.n_critics),
+        stack_memories(before),
+        stack_memories(after),
     )

@@ -31,7 +31,12 @@ Episodes: ``batch_size`` episodes run side by side; each window continues from t
 (positions, memories detached, ξ, step count, the same treasure), and a row whose episode ends (arrival, or
 ``steps_max`` steps) starts a new episode on the next step (new treasure, zero memories, step 0): SHAC's
 style, so no step of the batch is wasted. Treasures, SNRs (ranged configs) and channel noise come from
-SHAC's own torch generator (seeded from the run seed), never from the evaluation streams.
+SHAC's own torch generator (seeded from the run seed), never from the evaluation streams. Each step's
+channel realisation is drawn as the environment draws it
+(:func:`agents.rmaddpg.warmstart.observed_realisation`: z = σ_z/√2·ε, or a binary channel's mask from
+``bits`` normals; on Rayleigh the gain ε_h/√2, every step for fast fading, once an episode for block
+fading, kept in the rollout) and the message goes through the policy's channel layer
+(``Channel.apply(xp=torch)``); an AWGN config draws exactly what it drew before.
 
 Deployed actors: the online actors at the end (``deploy="online"``) or their Polyak averages
 ``θ̄ ← τ_A θ + (1 − τ_A) θ̄`` kept in the policy's target actors (``deploy="averaged"``); both are written
@@ -55,8 +60,8 @@ import torch
 from torch import nn
 
 from agents.rmaddpg.policies import RMADDPGPolicy
-from agents.rmaddpg.warmstart import game_step, sample_snr_db
-from effcomm.channel import AWGNChannel
+from agents.rmaddpg.warmstart import fading_gains, game_step, observed_realisation, sample_snr_db
+from effcomm.channel import AWGNChannel, make_channel
 from effcomm.envs import rules
 from effcomm.envs.config import GuideScoutConfig
 
@@ -220,6 +225,7 @@ class Rollout:
     b2: torch.Tensor
     snr_db: torch.Tensor | None
     noise_std: torch.Tensor
+    h: torch.Tensor | None = None  # (B, 2) the episodes' block-fading gains (block fading only)
 
     def tensors(self) -> dict[str, torch.Tensor | None]:
         """Its fields by name (for a checkpoint)."""
@@ -304,6 +310,7 @@ class Shac:
     ) -> None:
         self.policy, self.config, self.options = policy, config, options
         self.device = policy.device
+        self.channel = make_channel(config)
         self.generator = torch.Generator().manual_seed(int(seed))
         torch_state = torch.random.get_rng_state()
         torch.manual_seed(int(seed))  # the value net's initialisation, from the run seed
@@ -340,7 +347,9 @@ class Shac:
             ),
             dim=1,
         ).to(torch.float32)
-        if snr_db is None:
+        if self.channel.bits:  # no noise: the binary channels' masks need no σ_z
+            std = torch.ones((n, 1), dtype=torch.float32)
+        elif snr_db is None:
             std = torch.full((n, 1), AWGNChannel(config.snr_db).noise_std_per_axis, dtype=torch.float32)
         else:
             std = torch.sqrt(10.0 ** (-snr_db.detach().cpu().to(torch.float64) / 10.0) / 2.0).to(
@@ -367,7 +376,34 @@ class Shac:
         px, py, xi = self.start_state(g)
         hid = self.policy.initial_hidden(n)
         t = torch.zeros(n, dtype=torch.long, device=self.device)
-        return Rollout(g, px, py, xi, t, hid.b1, hid.b2, snr_db, std)
+        return Rollout(g, px, py, xi, t, hid.b1, hid.b2, snr_db, std, self.block_gains(n))
+
+    def block_gains(self, n: int) -> torch.Tensor | None:
+        """``n`` new episodes' block-fading gains ``(n, 2)`` (None for another channel)."""
+        if self.channel.fading != "block":
+            return None
+        gains = fading_gains(self.channel, 1, n, self.generator)
+        assert gains is not None
+        return gains[0].to(self.device)
+
+    def draw_step(
+        self, std: torch.Tensor, block: torch.Tensor | None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """One step's realisation entry of the batch (the noise z ``(B, 2)`` or a mask ``(B, bits)``) and its
+        fading gains ``(B, 2)`` (the episodes' block gains, or this step's; None without fading).
+
+        :param std: σ_z/√2 per row ``(B, 1)``. :param block: the rollout's block gains.
+        """
+        n = std.shape[0]
+        if not self.channel.bits and self.channel.fading is None:  # AWGN: as before channels were named
+            return std * torch.randn((n, 2), generator=self.generator).to(self.device), None
+        eps = torch.randn((n, self.channel.normals_per_step), generator=self.generator).to(self.device)
+        z = observed_realisation(self.channel, eps, std)
+        if self.channel.fading == "fast":
+            gains = fading_gains(self.channel, 1, n, self.generator)
+            assert gains is not None
+            return z, gains[0].to(self.device)
+        return z, block
 
     def features(self, r: Rollout) -> torch.Tensor:
         """:func:`value_features` of a rollout state."""
@@ -382,6 +418,7 @@ class Shac:
         k, n, h = float(config.k), opts.batch_size, opts.horizon
         r = self.rollout
         g, px, py, xi, t, b1, b2, snr, std = r.g, r.px, r.py, r.xi, r.t, r.b1, r.b2, r.snr_db, r.noise_std
+        block = r.h
         disc = torch.ones(n, device=self.device)
         objective = torch.zeros((), device=self.device)
         states, rewards, dones = [], [], []
@@ -389,9 +426,9 @@ class Shac:
         with torch.set_grad_enabled(train_actors):
             for _ in range(h):
                 states.append(value_features(policy, config, px, py, g, xi, t, b1, b2, snr).detach())
-                z = std * torch.randn((n, 2), generator=self.generator).to(self.device)
+                z, gains = self.draw_step(std, block)
                 px_new, py_new, reward, terminated, dist_inf, b1, b2 = game_step(
-                    policy, config, px, py, g, xi, b1, b2, z, snr
+                    policy, config, px, py, g, xi, b1, b2, z, snr, gains
                 )
                 objective = objective + (disc * reward).sum()
                 t = t + 1
@@ -414,6 +451,10 @@ class Shac:
                     keep = (~done).to(b1.dtype).unsqueeze(1)
                     b1, b2 = b1 * keep, b2 * keep
                     std = std.index_put((rows,), std_new)
+                    if block is not None:
+                        block_new = self.block_gains(int(rows.numel()))
+                        assert block_new is not None
+                        block = block.index_put((rows,), block_new)
                     if snr is not None:
                         assert snr_new is not None
                         snr = snr.index_put((rows,), snr_new)
@@ -442,6 +483,7 @@ class Shac:
             b2.detach(),
             None if snr is None else snr.detach(),
             std.detach(),
+            None if block is None else block.detach(),
         )
         return {
             "states": torch.stack(states),  # (h, B, F)
@@ -540,7 +582,7 @@ class Shac:
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
         self.generator.set_state(state["generator"])
-        self.rollout = Rollout(**state["rollout"])
+        self.rollout = Rollout(**state["rollout"])  # a checkpoint from before ``h`` existed has none
         self.update, self.seconds = int(state["update"]), float(state["seconds"])
 
     def averaged_copy(self) -> RMADDPGPolicy:

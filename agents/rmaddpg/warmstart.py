@@ -21,6 +21,14 @@ With ``GuideScoutConfig.snr_db_range`` each batch episode draws its own SNR unif
 (:func:`sample_snr_db`, from the same generator, before the treasures) and its noise is scaled by it; an
 SNR-conditioned policy is fed that SNR. A fixed-SNR config draws exactly what it drew before.
 
+On every channel each step's realisation is drawn the way the environment draws it, from the warm start's
+generator (:func:`sample_realisations`): the step's standard normals (``normals_per_step`` of them, two on
+a complex channel, ``bits`` on a binary one) made into the observation's realisation entry by the channel
+(z = σ_z/√2·ε; the binary channels' mask :meth:`Channel.realisation`, ε < Φ⁻¹(pb)), and on Rayleigh the
+gain h = ε_h/√2, one a step (fast) or one an episode (block). The message then goes through the policy's
+channel layer, so the gradient passes through ``Channel.apply(xp=torch)`` on every channel. An AWGN config
+draws exactly what it drew before channels were named.
+
 Shapes: ``B`` episodes, ``T = steps_max`` steps, memories ``(B, gru_size)``.
 """
 
@@ -33,10 +41,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from agents.rmaddpg.policies import RMADDPGPolicy
-from effcomm.channel import AWGNChannel
+from effcomm.channel import FADING_STD, AWGNChannel, Channel, make_channel
 from effcomm.envs import rules
 from effcomm.envs.config import GuideScoutConfig
 
@@ -158,6 +167,84 @@ def sample_snr_db(
     return (lo + (hi - lo) * u).to(torch.float32).to(device)
 
 
+def observed_realisation(
+    channel: Channel, eps: torch.Tensor, std: float | torch.Tensor | None
+) -> torch.Tensor:
+    """The observation's realisation entry from standard normals ``(..., width)``, as the environment
+    makes it (:func:`effcomm.envs.guide_scout.observed_realisation`): z = std·ε on a complex channel, the
+    binary channels' 0/1 mask (:meth:`Channel.realisation`) otherwise.
+
+    :param channel: the channel. :param eps: the normals. :param std: σ_z/√2 (a number or broadcastable).
+    """
+    if channel.bits:
+        mask = channel.realisation(eps.detach().cpu().numpy().astype(np.float64), None).mask
+        return torch.from_numpy(np.asarray(mask, dtype=np.float32)).to(eps.device)
+    assert std is not None
+    return std * eps
+
+
+def fading_gains(channel: Channel, steps: int, n: int, generator: torch.Generator) -> torch.Tensor | None:
+    """A fading channel's gains ``(steps, n, 2)`` (Re h, Im h) = ε_h/√2 from ``generator``: one a step
+    (fast fading) or one an episode repeated over its steps (block fading); None without fading.
+
+    :param channel: the channel. :param steps: steps. :param n: episodes. :param generator: torch generator.
+    """
+    if channel.fading is None:
+        return None
+    shape = (steps, n, 2) if channel.fading == "fast" else (n, 2)
+    h = FADING_STD * torch.randn(shape, generator=generator)
+    return h if channel.fading == "fast" else h.unsqueeze(0).expand(steps, n, 2).contiguous()
+
+
+def sample_realisations(
+    config: GuideScoutConfig,
+    n: int,
+    generator: torch.Generator,
+    device: torch.device,
+    snr_db: torch.Tensor | None = None,
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Treasures ``(n, 2)`` and every step's channel realisation, keyed as the observation's entries:
+    the channel's realisation key (``noise`` ``(T, n, 2)`` already scaled by σ_z/√2, or ``flips`` /
+    ``erasures`` ``(T, n, bits)``) and ``h`` ``(T, n, 2)`` on a fading channel.
+
+    :param config: the game. :param n: episodes. :param generator: torch generator (CPU).
+    :param device: where the tensors go. :param snr_db: as :func:`sample_episodes`.
+    """
+    channel = make_channel(config)
+    if not channel.bits and channel.fading is None:
+        g, z = sample_episodes(config, n, generator, device, snr_db=snr_db)
+        return g, {"noise": z}
+    if (snr_db is None) != (config.snr_db_range is None):
+        raise ValueError("snr_db is needed exactly when the config draws the SNR per episode (snr_db_range)")
+    g = _treasures(config, n, generator)
+    eps = torch.randn((config.steps_max, n, channel.normals_per_step), generator=generator)
+    std: float | torch.Tensor | None = None
+    if not channel.bits:
+        std = (
+            channel.noise_std_per_axis
+            if snr_db is None
+            else torch.sqrt(10.0 ** (-snr_db.detach().cpu().to(torch.float64) / 10.0) / 2.0)
+            .reshape(1, n, 1)
+            .to(torch.float32)
+        )
+    draws = {channel.realisation_key: observed_realisation(channel, eps, std).to(torch.float32).to(device)}
+    h = fading_gains(channel, config.steps_max, n, generator)
+    if h is not None:
+        draws["h"] = h.to(device)
+    return g.to(device), draws
+
+
+def _treasures(config: GuideScoutConfig, n: int, generator: torch.Generator) -> torch.Tensor:
+    """Treasures ``(n, 2)`` uniform on the integer grid (float32, CPU)."""
+    return torch.stack(
+        (
+            torch.randint(0, config.height + 1, (n,), generator=generator),
+            torch.randint(0, config.width + 1, (n,), generator=generator),
+        ),
+        dim=1,
+    ).to(torch.float32)
+
+
 def sample_episodes(
     config: GuideScoutConfig,
     n: int,
@@ -176,13 +263,7 @@ def sample_episodes(
     """
     if (snr_db is None) != (config.snr_db_range is None):
         raise ValueError("snr_db is needed exactly when the config draws the SNR per episode (snr_db_range)")
-    g = torch.stack(
-        (
-            torch.randint(0, config.height + 1, (n,), generator=generator),
-            torch.randint(0, config.width + 1, (n,), generator=generator),
-        ),
-        dim=1,
-    ).to(torch.float32)
+    g = _treasures(config, n, generator)
     eps = torch.randn((config.steps_max, n, 2), generator=generator)
     if snr_db is None:
         z = AWGNChannel(config.snr_db).noise_std_per_axis * eps
@@ -203,17 +284,21 @@ def game_step(
     b2: torch.Tensor,
     z: torch.Tensor,
     snr: torch.Tensor | None = None,
+    h: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """One step of the game in torch, differentiable in the actors' outputs: o₁ = (p, g) → m = π_θ1(o₁, b₁)
-    → m̂ = P(m) + z (the policy's channel layer, Eq. 13) → a = π_θ2(m̂, p, ξ, b₂) → p' (the game's move) and
-    the step's reward (Eqs. 9–11), all with :mod:`effcomm.envs.rules`.
+    → m̂ = Channel.apply(m, realisation) (the policy's channel layer, Eq. 13: P(m) + z on AWGN) →
+    a = π_θ2(m̂, p, ξ, b₂) → p' (the game's move) and the step's reward (Eqs. 9–11), all with
+    :mod:`effcomm.envs.rules`.
 
     :param policy: the actors. :param config: the game.
     :param px: positions ``(B,)``. :param py: positions ``(B,)``. :param g: treasures ``(B, 2)``.
     :param xi: context bits ``(B,)``. :param b1: the guide's memory ``(B, H)``.
     :param b2: the scout's memory ``(B, H)``.
-    :param z: the step's scaled channel noise ``(B, 2)``.
+    :param z: the step's realisation entry: the scaled channel noise ``(B, 2)``, or a binary channel's
+        mask ``(B, bits)``.
     :param snr: the rows' SNRs ``(B, 1)`` for an SNR-conditioned policy (None: not fed).
+    :param h: the step's fading gains ``(B, 2)`` on a fading channel (None otherwise).
     :return: ``(px', py', reward, terminated, dist_inf, b1', b2')``; ``terminated`` and ``dist_inf`` (the
         L∞ distance after the move) are what the next ξ and the arrival test read.
     """
@@ -222,9 +307,14 @@ def game_step(
     o1 = torch.cat((p, g), dim=1)
     # (A policy without the SNR feature is called exactly as before the feature existed.)
     m, b1 = policy.guide(o1, b1) if snr is None else policy.guide(o1, b1, snr_db=snr)
-    mhat = policy.channel(m, z)
-    o2 = torch.cat((p, xi.to(p.dtype).unsqueeze(1)), dim=1)
-    a, b2 = policy.scout(mhat, o2, b2) if snr is None else policy.scout(mhat, o2, b2, snr_db=snr)
+    if h is None:
+        mhat = policy.channel(m, z)
+        o2 = torch.cat((p, xi.to(p.dtype).unsqueeze(1)), dim=1)
+        a, b2 = policy.scout(mhat, o2, b2) if snr is None else policy.scout(mhat, o2, b2, snr_db=snr)
+    else:
+        mhat = policy.channel(m, z, h)
+        o2 = torch.cat((p, xi.to(p.dtype).unsqueeze(1)), dim=1)
+        a, b2 = policy.scout(mhat, o2, b2, snr_db=snr, h=h)
     px_new = rules.move(px, k * a[:, 0], k, float(config.height), xp=torch)
     py_new = rules.move(py, k * a[:, 1], k, float(config.width), xp=torch)
     if config.reward_distance == "after":
@@ -241,7 +331,7 @@ def unrolled_return(
     policy: RMADDPGPolicy,
     config: GuideScoutConfig,
     g: torch.Tensor,
-    z: torch.Tensor,
+    z: torch.Tensor | dict[str, torch.Tensor],
     snr_db: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Play whole episodes of the game in torch and return each episode's return (Eqs. 9–11) and arrival.
@@ -254,13 +344,18 @@ def unrolled_return(
     :param policy: the actors (the critic is not used).
     :param config: the game.
     :param g: treasures ``(B, 2)``.
-    :param z: scaled channel noise ``(T, B, 2)``.
+    :param z: scaled channel noise ``(T, B, 2)``, or the realisations of :func:`sample_realisations`
+        (the realisation entry ``(T, B, ·)`` and, on a fading channel, ``h`` ``(T, B, 2)``).
     :param snr_db: the episodes' SNRs ``(B, 1)`` (those that scaled ``z``); an SNR-conditioned policy
         is fed them (default: the config's fixed ``snr_db`` in every row). Unused by other policies.
     :return: returns ``(B,)`` (differentiable) and arrival flags ``(B,)``.
     :raises ValueError: an SNR-conditioned policy on a ranged config without ``snr_db``.
     """
     n, device = g.shape[0], g.device
+    gains: torch.Tensor | None = None
+    if isinstance(z, dict):
+        gains = z.get("h")
+        z = z[policy.realisation_key]
     k = float(config.k)
     rows = torch.arange(n, device=device)  # original index of each running episode
     px = torch.full((n,), config.start[0], device=device)
@@ -279,7 +374,7 @@ def unrolled_return(
         snr = snr_db.to(device=device, dtype=torch.float32).reshape(n, 1)
     for t in range(config.steps_max):
         px_new, py_new, reward, terminated, dist_inf, b1, b2 = game_step(
-            policy, config, px, py, g, xi, b1, b2, z[t, rows], snr
+            policy, config, px, py, g, xi, b1, b2, z[t, rows], snr, None if gains is None else gains[t, rows]
         )
         total = total.index_add(0, rows, reward)
         xi = rules.context_bit(dist_inf.detach(), k, config.context)
@@ -347,8 +442,8 @@ def warm_start(
         for group in optimizer.param_groups:
             group["lr"] = lr
         snr_db = sample_snr_db(config, stage.batch_size, generator, policy.device)
-        g, z = sample_episodes(config, stage.batch_size, generator, policy.device, snr_db=snr_db)
-        returns, arrived = unrolled_return(policy, config, g, z, snr_db=snr_db)
+        g, draws = sample_realisations(config, stage.batch_size, generator, policy.device, snr_db=snr_db)
+        returns, arrived = unrolled_return(policy, config, g, draws, snr_db=snr_db)
         loss = -returns.mean()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
