@@ -3,14 +3,24 @@
 
 For every row of ``runs/zoo/index.csv`` (or the paths given), evaluate the model and two heuristics on the
 *same* held-out episodes — stream ``seed + 3_000_000`` of the model's training seed, which no training,
-selection or figure uses (the figures' test set is seed 0):
+selection or figure uses (the figures' test set is seed 0) — on the row's channel (its ``channel`` column,
+:meth:`effcomm.curves.ZooRow.config`):
 
-* the comparison on equal terms, :data:`EQUAL_TERMS`: HC (Search) with ``info=decentralized`` (``hc-search``,
-  its default spec), the best heuristic whose guide and scout read only their own observations, as the
-  learned agents do;
+* the comparison on equal terms (:func:`equal_terms`): the best heuristic whose guide and scout read only
+  their own observations, as the learned agents do, among those that run on the channel — on AWGN and on
+  Rayleigh fading with CSI HC (Search) with ``info=decentralized`` (:data:`EQUAL_TERMS`, ``hc-search``, its
+  default spec); on block Rayleigh fading without CSI the pilot receiver of decentralized HC (2 Phase)
+  (:data:`PILOT_EQUAL_TERMS`); on the BSC and BEC HC (Bits) (:data:`BINARY_EQUAL_TERMS`); none on fast
+  fading without CSI, where every heuristic is refused;
 * a reference, :data:`SHARED_REFERENCE`: HC (2 Phase) with the paper's shared knowledge (``hc-2phase``: the
   scout knows the gain the guide used, the guide reads the scout's belief), which shows what that knowledge
-  buys and is not on equal terms with a learned model.
+  buys and is not on equal terms with a learned model; where it refuses the channel (no CSI, binary
+  channels) it is skipped, and the record and card say why.
+
+The records keep one set of keys on every channel: ``hc_search_*`` is the comparison on equal terms (its
+``hc_search_spec`` names the scheme played) and ``hc_2phase_*`` the shared-knowledge reference; a skipped
+one has its spec and ``<prefix>_skipped`` (the reason) and no numbers. A row off AWGN adds ``channel`` (and
+``pb`` on a binary channel); an AWGN row's record is what it always was.
 
 A model "beats" a heuristic significantly when the upper end of its 95 % Wilson interval is below the
 heuristic's P_fail on those episodes. Prints one JSON object per model and a Markdown table
@@ -39,7 +49,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.train import HELDOUT_STREAM_OFFSET, PROJECT_ROOT
-from effcomm.curves import ZooRow, read_zoo_index
+from effcomm.curves import BINARY_CHANNELS, ZooRow, channel_refusal, read_zoo_index, zoo_channel
 from effcomm.provenance import describe, evaluation_stamp, sha256_file
 
 INDEX = PROJECT_ROOT / "runs" / "zoo" / "index.csv"
@@ -52,34 +62,117 @@ LEGACY_NOTE = "evaluation recorded before checkpoint digests were kept"
 #: The comparison on equal terms: HC (Search) with ``info=decentralized`` (the spec's default), the best
 #: heuristic whose halves read only their own agent's observations (docs/results/heuristics).
 EQUAL_TERMS = "hc-search"
+#: The comparison on equal terms on block Rayleigh fading without CSI: decentralized HC (2 Phase) with the
+#: pilot receiver (8 pilot steps, an MMSE estimate of the episode's gain; effcomm.heuristics.halves).
+PILOT_EQUAL_TERMS = "hc-2phase:info=decentralized,pilot=8"
+#: The comparison on equal terms on the BSC and BEC: HC (Bits), decentralized (effcomm.heuristics.binary).
+BINARY_EQUAL_TERMS = "hc-bits"
 #: The reference with the paper's shared knowledge: HC (2 Phase), ``info=shared`` (the spec's default).
 SHARED_REFERENCE = "hc-2phase"
-#: Record keys of the two heuristics (``<prefix>_failures``, ``<prefix>_p_fail``, ...), by spec.
-PREFIXES = {EQUAL_TERMS: "hc_search", SHARED_REFERENCE: "hc_2phase"}
-#: Column titles of the two heuristics, by spec.
+#: Record-key prefixes of the two roles: the comparison on equal terms (named for AWGN's scheme, on every
+#: channel; ``hc_search_spec`` names the scheme played) and the shared-knowledge reference.
+EQUAL_PREFIX, SHARED_PREFIX = "hc_search", "hc_2phase"
+#: Record keys of the two heuristics (``<prefix>_failures``, ``<prefix>_p_fail``, ...), by AWGN's spec.
+PREFIXES = {EQUAL_TERMS: EQUAL_PREFIX, SHARED_REFERENCE: SHARED_PREFIX}
+#: Column titles of the heuristics, by spec.
 TITLES = {
     EQUAL_TERMS: "HC (Search), decentralized",
     SHARED_REFERENCE: "HC (2 Phase), shared knowledge (reference)",
+    PILOT_EQUAL_TERMS: "HC (2 Phase), decentralized, pilot receiver",
+    BINARY_EQUAL_TERMS: "HC (Bits), decentralized",
 }
+
+
+def equal_terms(config: Any) -> str | None:
+    """The spec of the comparison on equal terms on a config's channel: the best heuristic whose halves
+    share nothing beyond the channel that runs there (docs/channels.md, docs/results/heuristics), or None
+    where none runs (fast Rayleigh fading without CSI).
+
+    :param config: the row's :class:`~effcomm.envs.config.GuideScoutConfig`.
+    """
+    if config.channel in BINARY_CHANNELS:
+        return BINARY_EQUAL_TERMS
+    if config.channel == "rayleigh" and not config.csi:
+        return PILOT_EQUAL_TERMS if config.fading == "block" else None
+    return EQUAL_TERMS
+
+
+def title(spec: str | None) -> str:
+    """A heuristic's column title (:data:`TITLES`; the spec itself for another one, "none" for None)."""
+    if spec is None:
+        return "no decentralized heuristic"
+    return TITLES.get(spec, f"`{spec}`")
+
+
+def channel_mismatch(row: ZooRow, env: dict[str, Any], stored: dict[str, Any] | None) -> str | None:
+    """Why an index row's ``channel`` is not the channel its model was trained on, or None where it is:
+    the channel of its run's ``config.yml`` (``env``) and the one the checkpoint stores (its policy
+    kwargs' ``channel``, :func:`effcomm.torch_channel.channel_spec`; None, as every checkpoint made
+    before channels were named: AWGN) must both be the row's in name, fading, CSI and bits (``pb``, like
+    the SNR, is the row's operating point and may differ).
+
+    :param row: the index row. :param env: its run's ``config.yml`` ``env``. :param stored: the
+        checkpoint's ``channel`` keyword, or None.
+    """
+    from effcomm.envs.config import CHANNEL_FIELDS, GuideScoutConfig
+
+    trained = zoo_channel(GuideScoutConfig(**{key: env[key] for key in CHANNEL_FIELDS if key in env}))
+    spec = dict(stored or {"name": "awgn"})
+    kept = zoo_channel(GuideScoutConfig(channel=spec.pop("name"), **spec))
+    wrong = [
+        f"{what} is {name}"
+        for what, name in (("config.yml's env", trained), ("the checkpoint's channel", kept))
+        if name != row.channel
+    ]
+    if not wrong:
+        return None
+    point = f"pb {row.pb:g}" if row.pb is not None else f"{row.snr_db:g} dB"
+    return f"index row {row.listed} ({point}): channel {row.channel}, but {', '.join(wrong)}"
+
+
+def stored_channel(checkpoint: Path) -> dict[str, Any] | None:
+    """The ``channel`` a Stable-Baselines3 checkpoint's policy kwargs hold (None: none, an AWGN policy),
+    read from the zip's ``data`` without loading the model.
+
+    :param checkpoint: the ``.zip``. :raises ValueError: not a readable checkpoint (one line).
+    """
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(checkpoint) as archive:
+            data = json.loads(archive.read("data").decode("utf-8"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{checkpoint}: not a readable checkpoint ({type(exc).__name__}: {exc})") from None
+    kwargs = data.get("policy_kwargs")
+    channel = kwargs.get("channel") if isinstance(kwargs, dict) else None
+    return dict(channel) if isinstance(channel, dict) else None
 
 
 def same_point(saved: dict[str, Any], config: Any) -> bool:
     """Whether a saved evaluation's ``config`` is the game of ``config``: a fixed SNR (an SNR-conditioned
-    run's final evaluation drew the SNR per episode; a row is one fixed SNR), the same SNR, steps_max and
-    context, and every other option the record names equal to the config's.
+    run's final evaluation drew the SNR per episode; a row is one fixed SNR), the same channel and channel
+    parameters (a record without them is AWGN's), the same SNR (``pb`` instead on a binary channel, which
+    has no SNR), steps_max and context, and every other option the record names equal to the config's.
 
     :param saved: a record's ``config``. :param config: a :class:`~effcomm.envs.config.GuideScoutConfig`.
     """
+    from effcomm.envs.config import CHANNEL_FIELDS, config_columns
+
     if saved.get("snr_db_range") is not None or not saved:
         return False
     want = config.to_dict()
+    theirs, mine = config_columns({k: saved[k] for k in CHANNEL_FIELDS if k in saved}), config_columns(want)
+    if any(theirs[key] != mine[key] for key in CHANNEL_FIELDS):
+        return False
+    binary = config.channel in BINARY_CHANNELS
     if (
-        float(saved.get("snr_db", float("nan"))) != float(want["snr_db"])
+        (not binary and float(saved.get("snr_db", float("nan"))) != float(want["snr_db"]))
         or int(saved.get("steps_max", -1)) != int(want["steps_max"])
         or bool(saved.get("context")) != bool(want["context"])
     ):
         return False
-    others = (key for key in want if key not in ("snr_db", "steps_max", "context", "snr_db_range"))
+    skip = ("snr_db", "steps_max", "context", "snr_db_range", *CHANNEL_FIELDS)
+    others = (key for key in want if key not in skip)
     return all(saved[key] == want[key] for key in others if key in saved)
 
 
@@ -111,11 +204,14 @@ def store_evaluation(folder: Path, record: dict[str, Any]) -> None:
     """Keep ``record`` in ``folder``'s :data:`CACHE_NAME`, in place of any record of the same checkpoint
     name on the same episodes and point (which it supersedes). :param folder: the checkpoint's folder.
     :param record: an evaluation with its :func:`~effcomm.provenance.evaluation_stamp` and ``checkpoint``."""
-    from effcomm.envs.config import GuideScoutConfig
+    from effcomm.envs.config import CHANNEL_FIELDS, GuideScoutConfig
     from effcomm.io import atomic_write_text
 
     point = record["config"]
-    config = GuideScoutConfig(snr_db=point["snr_db"], steps_max=point["steps_max"], context=point["context"])
+    channel = {key: point[key] for key in CHANNEL_FIELDS if key in point}
+    config = GuideScoutConfig(
+        snr_db=point["snr_db"], steps_max=point["steps_max"], context=point["context"], **channel
+    )
     kept = [
         r
         for r in cached_evaluations(folder)
@@ -241,38 +337,42 @@ def compare(
     trust_legacy: bool = False,
     baselines: dict[BaselineKey, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    """One model against the best decentralized heuristic (:data:`EQUAL_TERMS`, on equal terms) and HC
-    (2 Phase) with the paper's shared knowledge (:data:`SHARED_REFERENCE`, a reference) on the held-out
-    episodes of its row.
+    """One model, on its row's channel, against the best decentralized heuristic that runs there
+    (:func:`equal_terms`, on equal terms) and HC (2 Phase) with the paper's shared knowledge
+    (:data:`SHARED_REFERENCE`, a reference) on the held-out episodes of its row.
 
     The record's keys: the model's ``failures``, ``p_fail``, ``ci95``; per heuristic (prefix
-    ``hc_search`` / ``hc_2phase``) ``_failures``, ``_p_fail``, ``_ci95``, ``_info`` (``"decentralized"``
-    or ``"shared"``), ``_evaluation`` and ``beats_<prefix>`` (the model's 95 % Wilson upper end below
-    the heuristic's P_fail).
+    ``hc_search`` for the comparison on equal terms, ``hc_2phase`` for the reference) ``_spec``,
+    ``_failures``, ``_p_fail``, ``_ci95``, ``_info`` (``"decentralized"`` or ``"shared"``),
+    ``_evaluation`` and ``beats_<prefix>`` (the model's 95 % Wilson upper end below the heuristic's
+    P_fail); a heuristic that does not run on the channel has only ``_spec`` and ``_skipped`` (why). A row
+    off AWGN adds ``channel`` and, on a binary channel, ``pb`` (its ``snr_db`` is None there).
 
     :param row: an index row (:func:`effcomm.curves.read_zoo_index`). :param episodes: held-out episodes.
     :param offset: stream offset. :param recompute: evaluate even where a saved record holds.
     :param workers: processes. :param trust_legacy: reuse a digest-less ``final_eval.json``
         (:func:`saved_result`). :param baselines: heuristic results already computed by this process
         (:func:`heuristic_result`); filled in.
-    :raises ValueError: if :data:`EQUAL_TERMS` turns out to assume shared knowledge.
+    :raises ValueError: if the comparison on equal terms turns out to assume shared knowledge.
     """
-    from effcomm.envs.config import GuideScoutConfig
-
     model = Path(row.path)
-    config = GuideScoutConfig(snr_db=row.snr_db, steps_max=row.steps_max, context=row.context)
+    config = row.config()
     stream = row.seed + offset
     mine = None if recompute else saved_result(model, stream, episodes, config, trust_legacy=trust_legacy)
     if mine is None:
         mine = evaluate_model(model, config, episodes, stream, workers)
     baselines = {} if baselines is None else baselines
+    awgn = config.channel == "awgn"
+    binary = config.channel in BINARY_CHANNELS
     record: dict[str, Any] = {
         "path": row.listed,
         "algo": row.algo,
         "recipe": row.recipe,
         "kind": row.kind,
         "seed": row.seed,
-        "snr_db": config.snr_db,
+        **({} if awgn else {"channel": zoo_channel(config)}),
+        "snr_db": None if binary else config.snr_db,
+        **({"pb": config.pb} if binary else {}),
         "steps_max": config.steps_max,
         "context": config.context,
         "stream": stream,
@@ -281,11 +381,16 @@ def compare(
         "p_fail": mine["p_fail"],
         "ci95": mine["ci95"],
     }
-    for spec in (EQUAL_TERMS, SHARED_REFERENCE):
+    equal = EQUAL_TERMS if awgn else equal_terms(config)
+    for prefix, spec in ((EQUAL_PREFIX, equal), (SHARED_PREFIX, SHARED_REFERENCE)):
+        why = None if awgn else _refusal(spec, config)
+        if why is not None:
+            record |= {f"{prefix}_spec": spec, f"{prefix}_skipped": why}
+            continue
+        assert spec is not None
         hc = heuristic_result(spec, config, episodes, stream, workers, baselines)
-        if spec == EQUAL_TERMS and hc["shared_knowledge"]:
+        if prefix == EQUAL_PREFIX and hc["shared_knowledge"]:
             raise ValueError(f"{spec} assumes shared knowledge ({hc['shared_knowledge']}), not equal terms")
-        prefix = PREFIXES[spec]
         record |= {
             f"{prefix}_spec": spec,
             f"{prefix}_info": "shared" if hc["shared_knowledge"] else "decentralized",
@@ -314,20 +419,46 @@ def compare(
     return record
 
 
-def _verdict(result: dict[str, Any], spec: str) -> str:
-    return "yes" if result[f"beats_{PREFIXES[spec]}"] else "no"
+def _refusal(spec: str | None, config: Any) -> str | None:
+    """Why a heuristic is not played on a row's channel (:func:`effcomm.curves.channel_refusal`), or None."""
+    if spec is None:
+        return f"no decentralized heuristic runs on the {_describe(config)} channel"
+    return channel_refusal(spec, config)
 
 
-def _heuristic_cell(result: dict[str, Any], spec: str) -> str:
-    prefix = PREFIXES[spec]
+def _describe(config: Any) -> str:
+    """The channel in words (``rayleigh (fast, no CSI)``; on a binary channel with its ``pb``)."""
+    from effcomm.channel import make_channel
+
+    return make_channel(config).describe()
+
+
+def _verdict(result: dict[str, Any], prefix: str) -> str:
+    """``yes`` / ``no`` (the model beats the heuristic of ``prefix``), or ``—`` where it was not played."""
+    beats = result.get(f"beats_{prefix}")
+    return "—" if beats is None else "yes" if beats else "no"
+
+
+def _heuristic_cell(result: dict[str, Any], prefix: str) -> str:
+    if result.get(f"{prefix}_p_fail") is None:
+        return "not run"
     return f"{result[prefix + '_p_fail']:.2e} ({result[prefix + '_failures']})"
+
+
+def _point_cell(result: dict[str, Any]) -> str:
+    """A record's operating point in words: ``-3 dB`` or ``pb 0.05``."""
+    return f"pb {result['pb']:g}" if result.get("pb") is not None else f"{result['snr_db']:g} dB"
 
 
 def markdown(results: list[dict[str, Any]]) -> str:
     """The results as a Markdown table: the model, then the best decentralized heuristic on the same
-    episodes (the comparison on equal terms), then HC (2 Phase) with shared knowledge (a reference).
+    episodes (the comparison on equal terms), then HC (2 Phase) with shared knowledge (a reference). With
+    a row off AWGN the table adds each row's channel, its point is the SNR or ``pb``, and the comparison
+    on equal terms names its spec in each cell (it differs by channel).
 
     :param results: outputs of :func:`compare`."""
+    if any("channel" in r for r in results):
+        return _markdown_channels(results)
     equal, shared = TITLES[EQUAL_TERMS], TITLES[SHARED_REFERENCE]
     lines = [
         "| model | recipe | kind | seed | SNR (dB) | steps_max | held-out stream | P_fail (failures) "
@@ -340,8 +471,31 @@ def markdown(results: list[dict[str, Any]]) -> str:
             f"| `{r['path']}` | {r.get('recipe', '')} | {r['kind']} | {r['seed']} | {r['snr_db']:g} | "
             f"{r['steps_max']} | {r['stream']} ({r['episodes']:,} ep.) | "
             f"{r['p_fail']:.2e} ({r['failures']}) | [{lo:.2e}, {hi:.2e}] | "
-            f"{_heuristic_cell(r, EQUAL_TERMS)} | {_verdict(r, EQUAL_TERMS)} | "
-            f"{_heuristic_cell(r, SHARED_REFERENCE)} | {_verdict(r, SHARED_REFERENCE)} |"
+            f"{_heuristic_cell(r, EQUAL_PREFIX)} | {_verdict(r, EQUAL_PREFIX)} | "
+            f"{_heuristic_cell(r, SHARED_PREFIX)} | {_verdict(r, SHARED_PREFIX)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _markdown_channels(results: list[dict[str, Any]]) -> str:
+    """:func:`markdown` for results of several channels."""
+    shared = TITLES[SHARED_REFERENCE]
+    lines = [
+        "| model | channel | recipe | kind | seed | point | steps_max | held-out stream | P_fail (failures) "
+        "| 95 % CI | best decentralized heuristic on the channel (spec) | beats it "
+        f"| {shared} | beats HC (2 Phase), shared knowledge |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        lo, hi = r["ci95"]
+        spec = r.get(f"{EQUAL_PREFIX}_spec")
+        lines.append(
+            f"| `{r['path']}` | {r.get('channel', 'awgn')} | {r.get('recipe', '')} | {r['kind']} | "
+            f"{r['seed']} | {_point_cell(r)} | {r['steps_max']} | {r['stream']} ({r['episodes']:,} ep.) | "
+            f"{r['p_fail']:.2e} ({r['failures']}) | [{lo:.2e}, {hi:.2e}] | "
+            + (f"`{spec}`: " if spec else "")
+            + f"{_heuristic_cell(r, EQUAL_PREFIX)} | {_verdict(r, EQUAL_PREFIX)} | "
+            f"{_heuristic_cell(r, SHARED_PREFIX)} | {_verdict(r, SHARED_PREFIX)} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -408,6 +562,48 @@ def record_note(evaluation: dict[str, Any] | None) -> str:
     )
 
 
+def _channel_flags(config: Any) -> str:
+    """The ``effcomm eval`` flags of a config's channel: ``--channel rayleigh --fading block --no-csi``,
+    ``--channel bsc --bits 8 --pb 0.05`` (none on AWGN). :param config: the game."""
+    if config.channel == "awgn":
+        return ""
+    if config.channel == "rayleigh":
+        return f"--channel rayleigh --fading {config.fading}" + ("" if config.csi else " --no-csi")
+    return f"--channel {config.channel} --bits {config.bits} --pb {config.pb:g}"
+
+
+def _channel_intro(config: Any, comparison: dict[str, Any]) -> str:
+    """The card's words on the two heuristics of a model off AWGN (after "listed at in the "): which
+    scheme is the comparison on equal terms on its channel, and whether the shared-knowledge reference
+    runs there.
+
+    :param config: the model's channel (its config.yml). :param comparison: one :func:`compare` output.
+    """
+    from effcomm.curves import channel_words
+
+    spec = comparison.get(f"{EQUAL_PREFIX}_spec")
+    equal = (
+        f"On equal terms: none ({comparison[EQUAL_PREFIX + '_skipped']})."
+        if f"{EQUAL_PREFIX}_skipped" in comparison
+        else f"On equal terms: {title(spec)} (`{spec}`), the best heuristic whose guide and scout read only "
+        "their own observations that runs on this channel, as this model's do."
+    )
+    shared = (
+        f" The reference with the paper's shared knowledge, HC (2 Phase) (`{SHARED_REFERENCE}`), is not "
+        f"played: {comparison[SHARED_PREFIX + '_skipped']}."
+        if f"{SHARED_PREFIX}_skipped" in comparison
+        else " As a reference, not on equal terms: HC (2 Phase) with the paper's shared knowledge "
+        f"(`{SHARED_REFERENCE}`: the scout knows the gain the guide used, the guide reads the scout's "
+        "belief), which shows what that knowledge buys."
+    )
+    return (
+        f"index, on the model's channel ({channel_words(config)}), and the heuristics on the same episodes. "
+        + equal
+        + shared
+        + " \"beats\" = the upper end of the model's 95 % Wilson interval below the heuristic's P_fail:"
+    )
+
+
 def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None) -> str:
     """A zoo folder's model card, written from its own files (config.yml, the checkpoint,
     warm_start_evaluations.csv, evaluations.csv, final_eval.json) and, if given, the held-out comparisons
@@ -421,9 +617,13 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
     """
     import yaml
 
+    from effcomm.envs.config import CHANNEL_FIELDS, GuideScoutConfig
+
     comparisons = comparisons or []
     cfg = yaml.safe_load((run_dir / "config.yml").read_text())
     env = cfg["env"]
+    channel = GuideScoutConfig(**{key: env[key] for key in CHANNEL_FIELDS if key in env})
+    awgn, binary = channel.channel == "awgn", channel.channel in BINARY_CHANNELS
     rel = run_dir.resolve()
     rel = rel.relative_to(PROJECT_ROOT) if rel.is_relative_to(PROJECT_ROOT) else rel
     learner = ALGO_TITLES.get(str(cfg.get("algo")), str(cfg.get("algo")))
@@ -435,6 +635,10 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
         if snr_range is None
         else f"SNR drawn per episode from [{snr_range[0]:g}, {snr_range[1]:g}) dB and observed"
     )
+    if binary:  # no SNR: the channel with its pb
+        snr_text = f"{_describe(channel)} channel"
+    elif not awgn:
+        snr_text = f"{_describe(channel)} channel, average {snr_text}"
     checkpoint = run_dir / "final_model.zip"
     digest = sha256_file(checkpoint) if checkpoint.is_file() else None
     threads = cfg.get("threads")
@@ -469,9 +673,10 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
         *earlier_legs(cfg),
     ]
     # the point it was trained for (none for an SNR-conditioned model: its rows are in SNR order)
-    trained = (float(env["snr_db"]), int(env["steps_max"])) if snr_range is None else None
+    axis = "pb" if binary else "snr_db"
+    trained = (float(env[axis]), int(env["steps_max"])) if snr_range is None else None
     comparisons = sorted(
-        comparisons, key=lambda c: ((c["snr_db"], c["steps_max"]) != trained, c["snr_db"], c["steps_max"])
+        comparisons, key=lambda c: ((c[axis], c["steps_max"]) != trained, c[axis], c["steps_max"])
     )
     if comparisons:
         paths = sorted({str(c["path"]) for c in comparisons})
@@ -483,40 +688,50 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
                 notes.append(note)
             letters.append("abcdefghijklmnopqrstuvwxyz"[notes.index(note)])
         equal, shared = TITLES[EQUAL_TERMS], TITLES[SHARED_REFERENCE]
+        intro = (
+            "index, and two heuristics on the same episodes. On equal terms: HC (Search) with "
+            f"`info=decentralized` (`{EQUAL_TERMS}`), the best heuristic whose guide and scout read only "
+            "their own observations, as this model's do. As a reference, not on equal terms: HC (2 Phase) "
+            f"with the paper's shared knowledge (`{SHARED_REFERENCE}`: the scout knows the gain the guide "
+            'used, the guide reads the scout\'s belief), which shows what that knowledge buys. "beats" = '
+            "the upper end of the model's 95 % Wilson interval below the heuristic's P_fail:"
+        )
+        first = "SNR (dB)"
+        if not awgn:
+            equal_spec = comparisons[0].get(f"{EQUAL_PREFIX}_spec")
+            equal = title(equal_spec)
+            intro = _channel_intro(channel, comparisons[0])
+            first = "pb" if binary else "average SNR (dB)"
         lines += [
             "## Held-out evaluation",
             "",
             f"`python -m agents.zoo_report {' '.join(paths)}`: "
             f"{comparisons[0]['episodes']:,} episodes of stream {comparisons[0]['stream']} (training seed + "
             "3·10⁶, used by no training, selection or figure) at each point the model is listed at in the "
-            "index, and two heuristics on the same episodes. On equal terms: HC (Search) with "
-            f"`info=decentralized` (`{EQUAL_TERMS}`), the best heuristic whose guide and scout read only "
-            "their own observations, as this model's do. As a reference, not on equal terms: HC (2 Phase) "
-            f"with the paper's shared knowledge (`{SHARED_REFERENCE}`: the scout knows the gain the guide "
-            'used, the guide reads the scout\'s belief), which shows what that knowledge buys. "beats" = '
-            "the upper end of the model's 95 % Wilson interval below the heuristic's P_fail:",
+            + intro,
             "",
-            f"| SNR (dB) | steps_max | failures | P_fail | 95 % CI | {equal}, same episodes | beats {equal} "
+            f"| {first} | steps_max | failures | P_fail | 95 % CI | {equal}, same episodes | beats {equal} "
             f"| {shared}, same episodes | beats HC (2 Phase), shared knowledge | record |",
             "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for c, letter in zip(comparisons, letters, strict=True):
             lo, hi = c["ci95"]
-            where = " (trained here)" if (c["snr_db"], c["steps_max"]) == trained else ""
+            where = " (trained here)" if (c[axis], c["steps_max"]) == trained else ""
             lines.append(
-                f"| {c['snr_db']:g}{where} | {c['steps_max']} | {c['failures']} | {c['p_fail']:.2e} | "
-                f"[{lo:.2e}, {hi:.2e}] | {_heuristic_cell(c, EQUAL_TERMS)} | "
-                f"**{_verdict(c, EQUAL_TERMS)}** | {_heuristic_cell(c, SHARED_REFERENCE)} | "
-                f"{_verdict(c, SHARED_REFERENCE)} | {letter} |"
+                f"| {c[axis]:g}{where} | {c['steps_max']} | {c['failures']} | {c['p_fail']:.2e} | "
+                f"[{lo:.2e}, {hi:.2e}] | {_heuristic_cell(c, EQUAL_PREFIX)} | "
+                f"**{_verdict(c, EQUAL_PREFIX)}** | {_heuristic_cell(c, SHARED_PREFIX)} | "
+                f"{_verdict(c, SHARED_PREFIX)} | {letter} |"
             )
         lines += ["", "Records:", ""]
         lines += [
             f"* {letter}: {note}." for letter, note in zip("abcdefghijklmnopqrstuvwxyz", notes, strict=False)
         ]
         hc = [
-            c.get(f"{PREFIXES[spec]}_evaluation") or {}
+            c.get(f"{prefix}_evaluation") or {}
             for c in comparisons
-            for spec in (EQUAL_TERMS, SHARED_REFERENCE)
+            for prefix in (EQUAL_PREFIX, SHARED_PREFIX)
+            if f"{prefix}_skipped" not in c
         ]
         hc_hw = sorted({hardware_text(h.get("hardware")) for h in hc})
         hc_days = sorted({str(h.get("evaluated"))[:10] for h in hc if h.get("evaluated")})
@@ -551,6 +766,9 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
     if (run_dir / "tb_1").is_dir():
         files.append("`tb_1/` (TensorBoard events)")
     no_context = "" if env["context"] else " --no-context"
+    point = f"--snr-db {env['snr_db']:g} "
+    if not awgn:
+        point = f"{_channel_flags(channel)} " + ("" if binary else point)
     lines += [
         "## Files",
         "",
@@ -558,7 +776,7 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
         "",
         "## Use it",
         "",
-        f"`effcomm eval --policy {rel}/final_model.zip --snr-db {env['snr_db']:g} "
+        f"`effcomm eval --policy {rel}/final_model.zip {point}"
         f"--steps-max {env['steps_max']}{no_context} --episodes 100000 --seed {cfg['heldout_stream_seed']}` "
         "evaluates it on the held-out episodes of its training point"
         + (
@@ -596,6 +814,13 @@ def main(argv: list[str] | None = None) -> int:
             if unknown:
                 raise ValueError(f"not in runs/zoo/index.csv: {', '.join(unknown)}")
             rows = [r for r in rows if r.listed in args.paths]
+        import yaml
+
+        for row in rows:  # each row on the channel its model was trained on
+            env = yaml.safe_load((Path(row.path).parent / "config.yml").read_text())["env"]
+            why = channel_mismatch(row, env, stored_channel(Path(row.path)))
+            if why is not None:
+                raise ValueError(why)
         if args.episodes < 1 or args.workers < 1:
             raise ValueError("--episodes and --workers must be >= 1")
         results = []

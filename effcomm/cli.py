@@ -251,8 +251,8 @@ _CURVES_DESCRIPTION = (
     "pb (--pb-values) and Fig. 2 at --fig2-pb. Off AWGN the files are named by the channel "
     "(fig1_rayleigh-fast-csi.png, fig1_bsc-8.csv, ...; fig1.* and fig2.* stay AWGN's), their CSVs add "
     "the channel's columns, no converse is drawn (effcomm.limits bounds the AWGN channel), a policy that "
-    "refuses the channel is skipped with a notice (an error when none is left), and --zoo is refused "
-    "(the index's models are AWGN ones)."
+    "refuses the channel is skipped with a notice (an error when none is left), and --zoo draws the "
+    "index's models of that channel (its channel column; an index without it is all AWGN)."
 )
 
 
@@ -308,7 +308,8 @@ def build_parser(with_train: bool = True) -> argparse.ArgumentParser:
     p.add_argument(
         "--zoo",
         metavar="INDEX.csv",
-        help="also draw the learned models of a zoo index (runs/zoo/index.csv) at the points they name",
+        help="also draw the learned models of a zoo index (runs/zoo/index.csv) of the figures' channel at "
+        "the points they name",
     )
     p.add_argument(
         "--zoo-recipe",
@@ -535,10 +536,6 @@ def _cmd_curves(args: argparse.Namespace) -> int:
             raise ValueError(f"{flag} is for --channel bsc or bec, not {base.channel}")
     if args.awgn_reference and base.channel != "rayleigh":
         raise ValueError(f"--awgn-reference is for --channel rayleigh, not {base.channel}")
-    if args.zoo is not None and base.channel != "awgn":
-        raise ValueError(
-            f"--zoo draws AWGN models (the index names no channel), not on --channel {base.channel}"
-        )
     snr_step = 1.0 if args.snr_step is None else args.snr_step
     if not snr_step > 0:
         raise ValueError(f"--snr-step must be > 0, got {snr_step}")

@@ -26,8 +26,9 @@ channels, which have no SNR, against the crossover / erasure probability ``pb`` 
 Fig. 2 at one ``pb``. The converses of :mod:`effcomm.limits` are computed for the AWGN channel and are
 drawn on AWGN only. A scheme that refuses the channel (its ``reset`` raises a one-line ``ValueError``, e.g.
 every HC scheme on a fading channel without receiver CSI or on a binary channel) is skipped and reported
-(:func:`channel_refusal`); learned models of a zoo index are drawn on AWGN only (the index names no
-channel).
+(:func:`channel_refusal`). A zoo index row names its channel (``channel``, :func:`zoo_channel`: ``awgn``
+or the figures' tag, ``rayleigh-fast-csi``, ``bsc-8``, …; an index without the column is all AWGN) and,
+on a binary channel, its ``pb`` in place of the SNR; a figure draws the rows of its own channel only.
 """
 
 from __future__ import annotations
@@ -97,6 +98,10 @@ CURVES_CSV_FIELDS = (
 SHARED_MARK = " — shared knowledge"
 #: Columns a zoo index must have (others are ignored).
 ZOO_FIELDS = ("path", "algo", "snr_db", "steps_max", "context", "seed", "kind", "recipe")
+#: Columns a zoo index may have (an index without them is read as all AWGN, as indexes were before
+#: channels were named): ``channel``, the row's channel as :func:`zoo_channel` names it, and ``pb``, the
+#: crossover / erasure probability of a binary channel's row (whose ``snr_db`` is then empty).
+ZOO_CHANNEL_FIELDS = ("channel", "pb")
 #: The recipe drawn unless others are named.
 DEFAULT_ZOO_RECIPES = ("default",)
 #: The learners drawn unless others are named (the figures' learned agent is the paper's R-MADDPG; the
@@ -116,6 +121,41 @@ def channel_tag(config: GuideScoutConfig) -> str:
     if config.channel == "rayleigh":
         return f"rayleigh-{config.fading}-{'csi' if config.csi else 'nocsi'}"
     return f"{config.channel}-{config.bits}"
+
+
+def zoo_channel(config: GuideScoutConfig) -> str:
+    """A zoo index's name of a config's channel: :func:`channel_tag`, and ``awgn`` for AWGN.
+
+    :param config: a game (its channel and the channel's parameters; the SNR and ``pb`` are operating
+        points, not part of the name)."""
+    return channel_tag(config) or "awgn"
+
+
+def zoo_channel_fields(name: str) -> dict[str, Any]:
+    """The channel fields of :class:`~effcomm.envs.config.GuideScoutConfig` (``channel``, ``fading``,
+    ``csi``, ``bits``) that :func:`zoo_channel` names ``name``: the inverse of :func:`zoo_channel`,
+    checked by making the name again from them.
+
+    :param name: ``awgn``, ``rayleigh-fast-csi``, ``rayleigh-block-nocsi``, ``bsc-8``, ….
+    :raises ValueError: a name :func:`zoo_channel` never makes (one line).
+    """
+    kind, _, rest = name.partition("-")
+    fields: dict[str, Any] = {"channel": kind}
+    if kind == "rayleigh":
+        fading, _, csi = rest.partition("-")
+        fields |= {"fading": fading, "csi": csi == "csi"}
+    elif kind in BINARY_CHANNELS:
+        fields["bits"] = int(rest) if rest.isdigit() else 0
+    try:
+        again = zoo_channel(GuideScoutConfig(**fields))
+    except (ValueError, TypeError):
+        again = None
+    if again != name:
+        raise ValueError(
+            f"unknown channel {name!r}: expected awgn, rayleigh-<fast|block>-<csi|nocsi> or "
+            "<bsc|bec>-<bits> (e.g. rayleigh-fast-csi, bsc-8)"
+        )
+    return fields
 
 
 def figure_stem(config: GuideScoutConfig, number: int) -> str:
@@ -182,29 +222,48 @@ class ZooRow:
     :param path: the checkpoint, resolved (see :func:`read_zoo_index`); a spec for
         :func:`~effcomm.policies.make_policy`.
     :param algo: the learner (``rmaddpg``, …).
-    :param snr_db: the point's SNR (dB).
+    :param snr_db: the point's SNR (dB; the average SNR on fading); None on a binary channel (no SNR).
     :param steps_max: the point's episode length.
     :param context: whether the scout observes ξ.
     :param seed: the training seed.
     :param kind: ``final`` or ``selected`` snapshot.
     :param recipe: the training recipe (``default``, ``paper``, …).
     :param listed: the checkpoint's path as the index writes it (relative to the project root).
+    :param channel: the channel the model was trained on, as :func:`zoo_channel` names it.
+    :param pb: the point's crossover / erasure probability on a binary channel (None elsewhere).
     """
 
     path: str
     algo: str
-    snr_db: float
+    snr_db: float | None
     steps_max: int
     context: bool
     seed: int
     kind: str
     recipe: str
     listed: str = ""
+    channel: str = "awgn"
+    pb: float | None = None
 
     @property
     def scheme(self) -> str:
         """The scheme's name on the figures: ``<algo>``, with ``-nocontext`` when the scout lacks ξ."""
         return self.algo if self.context else f"{self.algo}-nocontext"
+
+    def config(self, base: GuideScoutConfig | None = None) -> GuideScoutConfig:
+        """The game of the row's point: ``base`` (default the paper's world) on the row's channel, at its
+        SNR (or ``pb`` on a binary channel), steps_max and context setting.
+
+        :param base: the world's other parameters (its channel fields are replaced by the row's).
+        """
+        base = base or GuideScoutConfig()
+        fields = zoo_channel_fields(self.channel)
+        defaults = GuideScoutConfig()
+        point: dict[str, Any] = {"fading": defaults.fading, "csi": defaults.csi, "bits": defaults.bits}
+        point |= {"pb": defaults.pb if self.pb is None else self.pb, **fields}
+        if self.snr_db is not None:
+            point["snr_db"] = self.snr_db
+        return base.replace(**point, steps_max=self.steps_max, context=self.context)
 
 
 @dataclass
@@ -281,20 +340,24 @@ def read_zoo_index(
     index: str | Path,
     recipes: Sequence[str] | None = DEFAULT_ZOO_RECIPES,
     algos: Sequence[str] | None = DEFAULT_ZOO_ALGOS,
+    channels: Sequence[str] | None = None,
 ) -> list[ZooRow]:
-    """The rows of a zoo index (CSV with the columns :data:`ZOO_FIELDS`) whose recipe and learner are
-    chosen.
+    """The rows of a zoo index (CSV with the columns :data:`ZOO_FIELDS`, and optionally
+    :data:`ZOO_CHANNEL_FIELDS`) whose recipe, learner and channel are chosen.
 
     A relative path is taken from the current directory if it exists there, else from the index's folder
     or the first of its parents where it exists (``runs/zoo/index.csv`` names paths from the project
-    root), so the index works from any directory.
+    root), so the index works from any directory. An index without a ``channel`` column is all AWGN (with
+    the column, every row names its channel); a row of a binary channel (``bsc-8``, …) gives ``pb`` and
+    leaves ``snr_db`` empty, every other row gives ``snr_db`` and leaves ``pb`` empty.
 
     :param index: the CSV file.
     :param recipes: the recipes kept (None: all).
     :param algos: the learners (``algo``) kept (None: all).
+    :param channels: the channels kept, as :func:`zoo_channel` names them (None: all).
     :raises FileNotFoundError: no such index (one line).
     :raises ValueError: missing columns, a bad value, a kept row whose checkpoint does not exist, or a
-        recipe or learner that no row has (one line, naming the file and line).
+        recipe, learner or channel that no row has (one line, naming the file and line).
     """
     index = Path(index)
     if not index.is_file():
@@ -309,25 +372,32 @@ def read_zoo_index(
                 f"{', '.join(missing)} (expected {','.join(ZOO_FIELDS)})"
             )
         raw = [(reader.line_num, dict(row)) for row in reader]
+    named = "channel" in header
     rows: list[ZooRow] = []
-    seen_recipes: set[str] = set()
-    seen_algos: set[str] = set()
+    seen: dict[str, set[str]] = {"recipe": set(), "algo": set(), "channel": set()}
     for line, row in raw:
         where = f"zoo index {str(index)!r} line {line}"
-        values = {f: (row.get(f) or "").strip() for f in ZOO_FIELDS}
-        empty = [f for f, v in values.items() if not v]
+        values = {f: (row.get(f) or "").strip() for f in (*ZOO_FIELDS, *ZOO_CHANNEL_FIELDS)}
+        if not named:
+            values["channel"] = "awgn"
+        try:
+            channel = zoo_channel_fields(values["channel"])["channel"] if values["channel"] else ""
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+        binary = channel in BINARY_CHANNELS
+        required = [f for f in (*ZOO_FIELDS, "channel") if not (binary and f == "snr_db")]
+        empty = [f for f in required if not values[f]] + (["pb"] if binary and not values["pb"] else [])
         if empty:
             raise ValueError(f"{where}: empty {', '.join(empty)}")
-        seen_recipes.add(values["recipe"])
-        seen_algos.add(values["algo"])
-        if recipes is not None and values["recipe"] not in recipes:
-            continue
-        if algos is not None and values["algo"] not in algos:
+        for kind in seen:
+            seen[kind].add(values[kind])
+        if any(
+            wanted is not None and values[kind] not in wanted
+            for kind, wanted in (("recipe", recipes), ("algo", algos), ("channel", channels))
+        ):
             continue
         try:
-            snr_db = float(values["snr_db"])
-            if not math.isfinite(snr_db):
-                raise ValueError(f"snr_db must be finite, got {values['snr_db']!r}")
+            snr_db, pb = _row_point(values, channel)
             steps_max, seed = int(values["steps_max"]), int(values["seed"])
             if steps_max < 1 or seed < 0:
                 raise ValueError(f"need steps_max >= 1 and seed >= 0, got {steps_max}, {seed}")
@@ -351,16 +421,35 @@ def read_zoo_index(
                 kind=values["kind"],
                 recipe=values["recipe"],
                 listed=values["path"],
+                channel=values["channel"],
+                pb=pb,
             )
         )
-    for what, wanted, seen in (("recipe", recipes, seen_recipes), ("algo", algos, seen_algos)):
-        absent = [r for r in (wanted or ()) if r not in seen]
+    for what, wanted in (("recipe", recipes), ("algo", algos), ("channel", channels)):
+        absent = [r for r in (wanted or ()) if r not in seen[what]]
         if absent:
-            there = ", ".join(sorted(seen)) or "none"
+            there = ", ".join(sorted(seen[what])) or "none"
             raise ValueError(
                 f"zoo index {str(index)!r} has no row of {what} {', '.join(absent)} (it has: {there})"
             )
     return rows
+
+
+def _row_point(values: Mapping[str, str], channel: str) -> tuple[float | None, float | None]:
+    """A zoo row's ``(snr_db, pb)``: the SNR (finite), or on a binary channel ``pb`` (within [0, 1]) and
+    no SNR; the other one must be empty. :raises ValueError: one line."""
+    from effcomm.channel import validate_probability
+
+    if channel in BINARY_CHANNELS:
+        if values["snr_db"]:
+            raise ValueError(f"snr_db must be empty on the {channel} channel (no SNR; pb is the point)")
+        return None, validate_probability(values["pb"])
+    if values["pb"]:
+        raise ValueError(f"pb must be empty on the {channel} channel (pb is a binary channel's point)")
+    snr_db = float(values["snr_db"])
+    if not math.isfinite(snr_db):
+        raise ValueError(f"snr_db must be finite, got {values['snr_db']!r}")
+    return snr_db, None
 
 
 def per_scheme_rules(
@@ -706,9 +795,11 @@ def figure_jobs(
     fig2_pb: float = FIG2_PB,
     awgn_reference: bool = False,
 ) -> tuple[list[_Job], list[_Job]]:
-    """What each figure evaluates: every heuristic at every point, then each zoo row at the point it
-    names if that point is on the figure (Fig. 1: its SNR on the grid and ``steps_max == fig1_steps``;
-    Fig. 2: ``snr_db == fig2_snr`` and its ``steps_max`` in the list), in the row's context setting.
+    """What each figure evaluates: every heuristic at every point, then each zoo row of the figure's
+    channel (:func:`zoo_channel` of ``base``) at the point it names if that point is on the figure
+    (Fig. 1: its SNR on the grid, or its ``pb`` on the ``pb`` grid of a binary channel, and ``steps_max
+    == fig1_steps``; Fig. 2: ``snr_db == fig2_snr`` or ``pb == fig2_pb``, and its ``steps_max`` in the
+    list), in the row's context setting. Rows of other channels are left out.
 
     :param policies: heuristic (or any) specs, drawn at every point.
     :param zoo_rows: learned rows (:func:`read_zoo_index`).
@@ -734,13 +825,18 @@ def figure_jobs(
         fig1_cfgs += [awgn.replace(snr_db=s, steps_max=fig1_steps) for s in snrs]
     fig1: list[_Job] = [(spec, spec, cfg, None, "") for spec in policies for cfg in fig1_cfgs]
     fig2: list[_Job] = [(spec, spec, cfg, None, "") for spec in policies for cfg in fig2_cfgs]
+    binary = base.channel in BINARY_CHANNELS
+    axis, grid, fig2_at = ("pb", pbs, fig2_pb) if binary else ("snr_db", snrs, fig2_snr)
     for row in zoo_rows:
-        on_grid = [s for s in snrs if abs(s - row.snr_db) <= _SNR_TOL]
+        at = row.pb if binary else row.snr_db
+        if row.channel != zoo_channel(base) or at is None:
+            continue  # a model of another channel is drawn on that channel's figures
+        on_grid = [x for x in grid if abs(x - at) <= _SNR_TOL]
         if on_grid and row.steps_max == fig1_steps:
-            cfg = base.replace(snr_db=on_grid[0], steps_max=fig1_steps, context=row.context)
+            cfg = base.replace(**{axis: on_grid[0]}, steps_max=fig1_steps, context=row.context)
             fig1.append((row.scheme, row.path, cfg, row.seed, row.recipe))
-        if abs(row.snr_db - fig2_snr) <= _SNR_TOL and row.steps_max in steps_list:
-            cfg = base.replace(snr_db=fig2_snr, steps_max=row.steps_max, context=row.context)
+        if abs(at - fig2_at) <= _SNR_TOL and row.steps_max in steps_list:
+            cfg = base.replace(**{axis: fig2_at}, steps_max=row.steps_max, context=row.context)
             fig2.append((row.scheme, row.path, cfg, row.seed, row.recipe))
     return fig1, fig2
 
@@ -863,8 +959,8 @@ def make_curves(
     :param progress: one progress bar for the whole job (evaluations done, reused ones included, and
         the time left at the pace so far).
     :param on_result: callback per evaluation.
-    :param zoo: a zoo index (:func:`read_zoo_index`) whose rows are drawn at the points they name (AWGN
-        only: the index names no channel).
+    :param zoo: a zoo index (:func:`read_zoo_index`) whose rows of the figures' channel
+        (:func:`zoo_channel` of ``base``) are drawn at the points they name.
     :param zoo_recipes: the index's recipes drawn.
     :param zoo_algos: the index's learners drawn.
     :param reuse: reuse the evaluations saved in ``out_dir/points/`` (False: evaluate every point again).
@@ -877,18 +973,16 @@ def make_curves(
     :param awgn_reference: on Rayleigh fading, also draw each scheme on AWGN at Fig. 1's SNRs (dashed;
         the same episodes' treasures and noise), its rows in Fig. 1's CSV with ``channel`` awgn.
     :param on_skip: called with ``(spec, reason)`` for each policy that refuses the channel.
-    :raises ValueError: (one line) a zoo index off AWGN, or no policy that runs on the channel.
+    :raises ValueError: (one line) a zoo index without a row of the channel (or a bad index), or no
+        policy that runs on the channel.
     """
     from effcomm.policies import make_policy, shared_knowledge
 
     out = Path(out_dir)
     base = base or GuideScoutConfig()
-    if zoo is not None and base.channel != "awgn":
-        raise ValueError(
-            f"a zoo index's models are drawn on AWGN only (the index names no channel), not on "
-            f"{channel_words(base)}"
-        )
-    zoo_rows = read_zoo_index(zoo, zoo_recipes, zoo_algos) if zoo is not None else []
+    zoo_rows = (
+        read_zoo_index(zoo, zoo_recipes, zoo_algos, channels=(zoo_channel(base),)) if zoo is not None else []
+    )
     if base.channel != "awgn":  # builds every spec (a bad one fails at once), then asks it the channel
         probe = fig1_configs(base, snrs, pbs, fig1_steps)[0]
         refused = {spec: why for spec in policies if (why := channel_refusal(spec, probe))}

@@ -25,9 +25,14 @@ EPISODES, SEED, SNR_DB = 6000, 3, -5.0
 
 
 def smallest_checkpoint(algo: str) -> Path:
-    """The smallest checkpoint file of ``algo`` listed in the zoo index (ties: the first path)."""
+    """The smallest AWGN checkpoint file of ``algo`` listed in the zoo index (ties: the first path; the
+    test plays it on AWGN, and an index without a channel column is all AWGN)."""
     with (ROOT / "runs" / "zoo" / "index.csv").open() as handle:
-        paths = {ROOT / row["path"] for row in csv.DictReader(handle) if row["algo"] == algo}
+        paths = {
+            ROOT / row["path"]
+            for row in csv.DictReader(handle)
+            if row["algo"] == algo and row.get("channel", "awgn") == "awgn"
+        }
     present = sorted(p for p in paths if p.is_file())
     if not present:
         pytest.skip(f"no {algo} checkpoint of runs/zoo/index.csv is present")

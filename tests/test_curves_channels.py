@@ -278,7 +278,6 @@ def _argv(out: Path, *extra: str) -> list[str]:
         (("--channel", "awgn", "--fading", "block"), "fading is a parameter of another channel"),
         (("--no-csi",), "csi is a parameter of another channel"),
         (("--channel", "bsc", "--awgn-reference"), "--awgn-reference is for --channel rayleigh"),
-        (("--channel", "rayleigh", "--zoo", "index.csv"), "--zoo draws AWGN models"),
         (("--channel", "rayleigh", "--no-csi"), "no policy runs on the rayleigh (fast, no CSI) channel"),
         (("--channel", "bsc"), "no policy runs on the bsc (8 bits) channel"),
         (("--channel", "rayleigh", "--policies", "hc-2phase", "nope"), "unknown policy 'nope'"),
@@ -297,6 +296,24 @@ def test_bad_channel_flags_are_one_line_errors(
     assert _exit_code(_argv(tmp_path / "out", *extra)) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and words in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_zoo_on_a_channel_without_rows_of_it_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--zoo`` draws the index's rows of the figures' channel; an index with none is refused."""
+    (tmp_path / "m.zip").write_bytes(b"")
+    index = tmp_path / "index.csv"
+    index.write_text(
+        "path,algo,snr_db,steps_max,context,seed,kind,recipe,channel,pb\n"
+        f"{tmp_path / 'm.zip'},rmaddpg,0,45,true,0,final,default,awgn,\n",
+        encoding="utf-8",
+    )
+    assert _exit_code(_argv(tmp_path / "out", "--channel", "rayleigh", "--zoo", str(index))) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert "has no row of channel rayleigh-fast-csi (it has: awgn)" in err, err
     assert not (tmp_path / "out").exists()
 
 

@@ -314,3 +314,157 @@ def test_a_second_run_reuses_the_saved_points_and_redoes_what_changed(
     calls.clear()
     _curves(tmp_path, index, reuse=False)
     assert len(calls) == len(saved)
+
+
+# -- the index's channel column ---------------------------------------------------------------------
+CHANNEL_HEADER = f"{HEADER},channel,pb"
+RAYLEIGH = BASE.replace(channel="rayleigh")
+BSC = BASE.replace(channel="bsc", bits=4)
+
+
+def _channel_index(tmp_path: Path) -> Path:
+    """:func:`_index`'s rows with the channel column (all ``awgn``), and rows of two other channels."""
+    old = _index(tmp_path)
+    models = tmp_path / "models"
+    (models / "ray.toy").write_text("hc-2phase\n", encoding="utf-8")  # runs on Rayleigh with CSI
+    (models / "bits.toy").write_text("hc-bits\n", encoding="utf-8")
+    lines = old.read_text(encoding="utf-8").splitlines()
+    rows = [f"{line},awgn," for line in lines[1:]]
+    rows += [
+        "models/ray.toy,rmaddpg,-3,10,true,0,final,default,rayleigh-fast-csi,",  # Fig. 1 on Rayleigh
+        "models/ray.toy,rmaddpg,0,12,true,0,final,default,rayleigh-fast-csi,",  # Fig. 2 on Rayleigh
+        "models/nope.toy,rmaddpg,0,10,true,0,final,default,rayleigh-block-nocsi,",  # never read
+        "models/bits.toy,rmaddpg,,10,true,0,final,default,bsc-4,0.05",  # Fig. 1 on the 4-bit BSC
+        "models/bits.toy,rmaddpg,,12,true,0,final,default,bsc-4,0.1",  # Fig. 2 there (its fig2_pb)
+        "models/bits.toy,rmaddpg,,10,true,0,final,default,bsc-8,0.05",  # another BSC: never drawn
+    ]
+    index = tmp_path / "runs" / "zoo" / "channels.csv"
+    index.write_text("\n".join([CHANNEL_HEADER, *rows]) + "\n", encoding="utf-8")
+    return index
+
+
+@pytest.mark.usefixtures("toy_loader")
+def test_an_awgn_figure_draws_the_awgn_rows_only_as_an_index_without_the_column(tmp_path: Path) -> None:
+    """The same figures from an index without the channel column (all AWGN) and from one that names the
+    channel and has rows of other channels too."""
+    new = _channel_index(tmp_path)
+    old = tmp_path / "runs" / "zoo" / "index.csv"  # written by _index, without the column
+    assert "channel" not in old.read_text().splitlines()[0]
+    first = _curves(tmp_path, old)
+
+    def same(folder: Path) -> dict[str, list[dict[str, str]]]:  # every column but the time taken
+        return {n: [{**r, "seconds": ""} for r in _rows(folder / n)] for n in ("fig1.csv", "fig2.csv")}
+
+    before = same(first)
+    LOADS.clear()
+    second = tmp_path / "out-channels"
+    make_curves(
+        second,
+        policies=["hc-mmse", "hc-2phase"],
+        episodes=EPISODES,
+        seed=SEED,
+        snrs=SNRS,
+        steps_list=STEPS,
+        fig1_steps=FIG1_STEPS,
+        fig2_snr=0.0,
+        base=BASE,
+        zoo=new,
+    )
+    assert same(second) == before
+    assert set(LOADS) == {"a.toy", "b.toy", "c.toy"}  # no model of another channel is built
+    assert {r.channel for r in read_zoo_index(old)} == {"awgn"}
+
+
+def _channel_curves(tmp_path: Path, index: Path, base: GuideScoutConfig, **kwargs: object) -> Path:
+    out = tmp_path / "out"
+    make_curves(
+        out,
+        policies=["hc-2phase", "hc-bits"],
+        episodes=EPISODES,
+        seed=SEED,
+        snrs=SNRS,
+        steps_list=STEPS,
+        fig1_steps=FIG1_STEPS,
+        fig2_snr=0.0,
+        base=base,
+        zoo=index,
+        pbs=(0.05, 0.2),
+        **kwargs,  # type: ignore[arg-type]
+    )
+    return out
+
+
+@pytest.mark.usefixtures("toy_loader")
+def test_a_rayleigh_figure_draws_the_rows_of_its_channel(tmp_path: Path) -> None:
+    index = _channel_index(tmp_path)
+    out = _channel_curves(tmp_path, index, RAYLEIGH)
+    assert set(LOADS) == {"ray.toy"}
+    fig1, fig2 = _rows(out / "fig1_rayleigh-fast-csi.csv"), _rows(out / "fig2_rayleigh-fast-csi.csv")
+    learned1 = [(Path(r["spec"]).name, float(r["snr_db"]), int(r["steps_max"])) for r in fig1 if r["recipe"]]
+    learned2 = [(Path(r["spec"]).name, float(r["snr_db"]), int(r["steps_max"])) for r in fig2 if r["recipe"]]
+    assert learned1 == [("ray.toy", -3.0, 10)] and learned2 == [("ray.toy", 0.0, 12)]
+    for row in [r for r in fig1 + fig2 if r["recipe"]]:  # the evaluator's, on the channel
+        assert (row["channel"], row["fading"], row["csi"]) == ("rayleigh", "fast", "True")
+        cfg = RAYLEIGH.replace(snr_db=float(row["snr_db"]), steps_max=int(row["steps_max"]))
+        ref = failure_probability(row["spec"], cfg, EPISODES, SEED)
+        assert int(row["failures"]) == ref.failures and float(row["mean_steps"]) == ref.mean_steps
+
+
+@pytest.mark.usefixtures("toy_loader")
+def test_a_binary_figure_draws_the_rows_of_its_channel_at_their_pb(tmp_path: Path) -> None:
+    index = _channel_index(tmp_path)
+    out = _channel_curves(tmp_path, index, BSC)
+    assert set(LOADS) == {"bits.toy"}
+    fig1, fig2 = _rows(out / "fig1_bsc-4.csv"), _rows(out / "fig2_bsc-4.csv")
+    learned1 = [(Path(r["spec"]).name, float(r["pb"]), int(r["steps_max"])) for r in fig1 if r["recipe"]]
+    learned2 = [(Path(r["spec"]).name, float(r["pb"]), int(r["steps_max"])) for r in fig2 if r["recipe"]]
+    assert learned1 == [("bits.toy", 0.05, 10)] and learned2 == [("bits.toy", 0.1, 12)]
+    for row in [r for r in fig1 + fig2 if r["recipe"]]:
+        assert (row["channel"], row["bits"]) == ("bsc", "4")
+        cfg = BSC.replace(pb=float(row["pb"]), steps_max=int(row["steps_max"]))
+        ref = failure_probability(row["spec"], cfg, EPISODES, SEED)
+        assert int(row["failures"]) == ref.failures and float(row["mean_steps"]) == ref.mean_steps
+
+
+@pytest.mark.usefixtures("toy_loader")
+def test_a_figure_of_a_channel_without_rows_is_refused(tmp_path: Path) -> None:
+    index = _channel_index(tmp_path)
+    with pytest.raises(ValueError, match=r"has no row of channel bec-4 \(it has: awgn, bsc-4, bsc-8, rayl"):
+        _channel_curves(tmp_path, index, BASE.replace(channel="bec", bits=4))
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_rows_channel_and_point_are_read_and_checked(tmp_path: Path) -> None:
+    _write_models(tmp_path / "models")
+    good = tmp_path / "good.csv"
+    good.write_text(
+        f"{CHANNEL_HEADER}\nmodels/a.toy,rmaddpg,5,45,true,0,final,default,rayleigh-block-nocsi,\n"
+        "models/b.toy,rmaddpg,,40,false,1,final,default,bec-16,0.25\n",
+        encoding="utf-8",
+    )
+    fading, binary = read_zoo_index(good, None, None)
+    assert (fading.channel, fading.snr_db, fading.pb) == ("rayleigh-block-nocsi", 5.0, None)
+    assert fading.config() == GuideScoutConfig(
+        channel="rayleigh", fading="block", csi=False, snr_db=5.0, steps_max=45
+    )
+    assert (binary.channel, binary.snr_db, binary.pb) == ("bec-16", None, 0.25)
+    assert binary.config(BASE) == BASE.replace(channel="bec", bits=16, pb=0.25, steps_max=40, context=False)
+    assert [r.channel for r in read_zoo_index(good, None, None, channels=["bec-16"])] == ["bec-16"]
+    bad = {  # snr_db, …, channel, pb
+        "0,rayleigh-fast,": "unknown channel 'rayleigh-fast'",
+        ",bsc-08,0.1": "unknown channel 'bsc-08'",
+        "0,qam-4,": "unknown channel 'qam-4'",
+        "0,,": "empty channel",
+        "0,awgn,0.1": "pb must be empty on the awgn channel",
+        ",bsc-8,": "empty pb",
+        ",bec-8,1.5": "pb must be a probability within [0, 1]",
+        "0,bsc-8,0.1": "snr_db must be empty on the bsc channel",
+        ",awgn,": "empty snr_db",
+    }
+    for values, words in bad.items():
+        snr, channel = values.split(",", 1)
+        index = tmp_path / "bad.csv"
+        index.write_text(f"{CHANNEL_HEADER}\nmodels/a.toy,rmaddpg,{snr},45,true,0,final,default,{channel}\n")
+        with pytest.raises(ValueError, match=r"bad\.csv' line 2: ") as exc:
+            read_zoo_index(index, None, None)
+        assert words in str(exc.value) and "\n" not in str(exc.value), (values, exc.value)

@@ -15,7 +15,12 @@ FIGURES = ROOT / "docs" / "figures"
 #: HC (Search) (then its default); later figures draw the Makefile's ``--policies`` (:func:`_drawn`).
 OLD_HEURISTICS = ("hc-mmse", "hc-2phase", "hc-search")
 LEARNED = ("rmaddpg", "rmaddpg-nocontext")
-INDEX = list(csv.DictReader((ROOT / "runs" / "zoo" / "index.csv").open()))
+#: The zoo index's AWGN rows, those the AWGN figures draw (an index without a channel column is all AWGN).
+INDEX = [
+    row
+    for row in csv.DictReader((ROOT / "runs" / "zoo" / "index.csv").open())
+    if row.get("channel", "awgn") == "awgn"
+]
 #: Each figure's points (snr_db, steps_max).
 POINTS = {
     "fig1.csv": sorted((snr, 45) for snr in FIG1_SNRS),

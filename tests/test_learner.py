@@ -28,11 +28,14 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def zoo_model_0db() -> Path:
-    """The first model of the zoo index trained at 0 dB / 45 steps with context."""
+    """The first AWGN model of the zoo index trained at 0 dB / 45 steps with context (an index without
+    a channel column is all AWGN)."""
     import csv
 
     with (ROOT / "runs" / "zoo" / "index.csv").open() as handle:
         for row in csv.DictReader(handle):
+            if row.get("channel", "awgn") != "awgn":
+                continue
             if float(row["snr_db"]) == 0.0 and int(row["steps_max"]) == 45 and row["context"] == "true":
                 return ROOT / row["path"]
     raise AssertionError("no 0 dB / 45 model in runs/zoo/index.csv")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ from agents.zoo_report import (
     markdown,
     saved_result,
 )
-from effcomm.curves import ZooRow
+from effcomm.curves import ZooRow, channel_words
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.evaluation import EvalResult, wilson_interval
 from effcomm.provenance import describe, sha256_file
@@ -318,3 +319,155 @@ def test_an_equal_terms_baseline_that_assumes_shared_knowledge_is_refused(
     monkeypatch.setattr(agents.zoo_report, "EQUAL_TERMS", "hc-search:info=shared")
     with pytest.raises(ValueError, match="shared knowledge"):
         compare(_row(run_dir, steps_max=40), 64, 3_000_000, False, 1)
+
+
+# -- rows on other channels --------------------------------------------------------------------------
+def _channel_run(tmp_path: Path, name: str, env: dict[str, Any]) -> Path:
+    """A zoo folder like :func:`run_dir`'s whose config.yml trains on another channel."""
+    folder = tmp_path / name
+    folder.mkdir()
+    cfg = yaml.safe_load((FOLDER / "config.yml").read_text())
+    cfg["env"] = {**cfg["env"], **env}
+    (folder / "config.yml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    (folder / "final_model.zip").write_bytes(b"checkpoint bytes of " + name.encode())
+    return folder
+
+
+def _channel_row(folder: Path, channel: str, snr_db: float | None, pb: float | None = None) -> ZooRow:
+    listed = f"runs/zoo/rmaddpg/{folder.name}/final_model.zip"
+    return ZooRow(
+        str(folder / "final_model.zip"),
+        "rmaddpg",
+        snr_db,
+        45,
+        True,
+        1,
+        "final",
+        "default",
+        listed,
+        channel,
+        pb,
+    )
+
+
+class _ChannelEvaluator(_Evaluator):
+    """:class:`_Evaluator` that keeps the config each policy was played on."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.configs: dict[str, GuideScoutConfig] = {}
+
+    def __call__(self, policy: str, config: GuideScoutConfig, *args: Any, **kwargs: Any) -> EvalResult:
+        self.configs[Path(policy).name] = config
+        return super().__call__(policy, config, *args, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "channel, env, equal",
+    [
+        ("rayleigh-fast-csi", {"channel": "rayleigh", "fading": "fast", "csi": True}, "hc-search"),
+        ("rayleigh-block-csi", {"channel": "rayleigh", "fading": "block", "csi": True}, "hc-search"),
+        (
+            "rayleigh-block-nocsi",
+            {"channel": "rayleigh", "fading": "block", "csi": False},
+            "hc-2phase:info=decentralized,pilot=8",
+        ),
+    ],
+)
+def test_a_fading_row_is_compared_on_its_channel_with_the_heuristic_that_runs_there(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, channel: str, env: dict[str, Any], equal: str
+) -> None:
+    fake = _ChannelEvaluator(failures=3, heuristics={equal: 20, SHARED_REFERENCE: 30})
+    monkeypatch.setattr(effcomm.evaluation, "failure_probability", fake)
+    folder = _channel_run(tmp_path, "GuideScout-v0_90", {**env, "snr_db": 5.0})
+    result = compare(_channel_row(folder, channel, 5.0), 64, 3_000_000, False, 1)
+    want = GuideScoutConfig(snr_db=5.0, steps_max=45, **env)
+    assert fake.configs["final_model.zip"] == want and fake.configs[equal] == want
+    assert result["channel"] == channel and result["snr_db"] == 5.0 and "pb" not in result
+    assert result["hc_search_spec"] == equal and result["hc_search_info"] == "decentralized"
+    assert result["hc_search_failures"] == 20 and result["beats_hc_search"]
+    stored = json.loads((folder / CACHE_NAME).read_text())["evaluations"]
+    assert stored[0]["config"]["channel"] == "rayleigh" and stored[0]["config"]["csi"] == env["csi"]
+    if env["csi"]:
+        assert fake.calls == ["final_model.zip", equal, SHARED_REFERENCE] and result["beats_hc_2phase"]
+    else:  # the shared-knowledge reference needs the gain at the scout: skipped, with the reason
+        assert fake.calls == ["final_model.zip", equal] and "beats_hc_2phase" not in result
+        assert "needs the fading gain at the scout" in result["hc_2phase_skipped"]
+    fake.calls.clear()
+    compare(_channel_row(folder, channel, 5.0), 64, 3_000_000, False, 1)  # its record holds on its channel
+    assert "final_model.zip" not in fake.calls
+    awgn_point = GuideScoutConfig(snr_db=5.0, steps_max=45)  # an AWGN record is not one of this channel
+    assert saved_result(folder / "final_model.zip", 3_000_001, 64, awgn_point) is None
+    assert saved_result(folder / "final_model.zip", 3_000_001, 64, want) is not None
+    card = folder_readme(folder, [result])
+    assert f"{channel_words(want)} channel, average SNR 5 dB" in card.splitlines()[0]
+    assert f"(`{equal}`), the best heuristic" in card and "| average SNR (dB) | steps_max |" in card
+    assert "| 5 (trained here) | 45 | 3 |" in card
+    flags = "--channel rayleigh --fading " + env["fading"] + ("" if env["csi"] else " --no-csi")
+    assert f"final_model.zip {flags} --snr-db 5 --steps-max 45 --episodes" in card
+    if not env["csi"]:
+        assert "| not run | — |" in card and "is not played: hc-2phase needs the fading gain" in card
+
+
+def test_a_row_where_no_decentralized_heuristic_runs_is_kept_with_a_note(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    fake = _ChannelEvaluator()
+    monkeypatch.setattr(effcomm.evaluation, "failure_probability", fake)
+    env = {"channel": "rayleigh", "fading": "fast", "csi": False, "snr_db": 5.0}
+    folder = _channel_run(tmp_path, "GuideScout-v0_91", env)
+    result = compare(_channel_row(folder, "rayleigh-fast-nocsi", 5.0), 64, 3_000_000, False, 1)
+    assert fake.calls == ["final_model.zip"]
+    assert (
+        result["hc_search_spec"] is None and "no decentralized heuristic runs" in result["hc_search_skipped"]
+    )
+    assert "beats_hc_search" not in result and "beats_hc_2phase" not in result
+    card = folder_readme(folder, [result])
+    assert "On equal terms: none (no decentralized heuristic runs on the rayleigh (fast, no CSI)" in card
+
+
+def test_a_binary_row_is_compared_at_its_pb_with_hc_bits(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    fake = _ChannelEvaluator(failures=3, heuristics={"hc-bits": 40})
+    monkeypatch.setattr(effcomm.evaluation, "failure_probability", fake)
+    env = {"channel": "bsc", "bits": 8, "pb": 0.05}
+    folder = _channel_run(tmp_path, "GuideScout-v0_92", env)
+    home = compare(_channel_row(folder, "bsc-8", None, 0.05), 64, 3_000_000, False, 1)
+    other = compare(_channel_row(folder, "bsc-8", None, 0.1), 64, 3_000_000, False, 1)
+    assert fake.calls == ["final_model.zip", "hc-bits"] * 2
+    assert fake.configs["hc-bits"] == GuideScoutConfig(channel="bsc", bits=8, pb=0.1, steps_max=45)
+    assert (home["channel"], home["snr_db"], home["pb"]) == ("bsc-8", None, 0.05) and other["pb"] == 0.1
+    assert home["hc_search_spec"] == "hc-bits" and home["beats_hc_search"]
+    assert "sends complex symbols" in home["hc_2phase_skipped"]
+    card = folder_readme(folder, [other, home])
+    assert "(bsc (8 bits, pb=0.05) channel, steps_max 45" in card.splitlines()[0]
+    table = [line for line in card.splitlines() if line.startswith("| 0.")]
+    assert [line.split("|")[1].strip() for line in table] == ["0.05 (trained here)", "0.1"]
+    assert "| pb | steps_max |" in card and "HC (Bits), decentralized, same episodes" in card
+    assert "final_model.zip --channel bsc --bits 8 --pb 0.05 --steps-max 45 --episodes" in card
+    assert "hardware not recorded" not in card.split("## Files")[0].split("Records:")[1]
+    md = markdown([home, other]).splitlines()
+    assert "| channel |" in md[0] and "| bsc-8 |" in md[2] and "| pb 0.05 |" in md[2]
+    assert "`hc-bits`: " in md[2] and "| not run | — |" in md[2]
+
+
+def test_the_command_refuses_a_row_on_another_channel_than_its_model(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import agents.zoo_report
+
+    folder = _channel_run(tmp_path, "GuideScout-v0_93", {})  # an AWGN run, and a checkpoint without channel
+    with zipfile.ZipFile(folder / "final_model.zip", "w") as archive:
+        archive.writestr("data", json.dumps({"policy_kwargs": {"net_arch": [64, 64]}}))
+    index = tmp_path / "index.csv"
+    index.write_text(
+        "path,algo,snr_db,steps_max,context,seed,kind,recipe,channel,pb\n"
+        f"{folder / 'final_model.zip'},rmaddpg,5,45,true,1,final,default,rayleigh-fast-csi,\n"
+    )
+    monkeypatch.setattr(agents.zoo_report, "INDEX", index)
+    monkeypatch.setattr(effcomm.evaluation, "failure_probability", _Evaluator())
+    assert agents.zoo_report.main([]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"index row {folder / 'final_model.zip'} (5 dB): channel rayleigh" in err
+    assert "config.yml's env is awgn, the checkpoint's channel is awgn" in err
