@@ -37,7 +37,8 @@ curves-quick: $(STAMP)
 # Figs. 1-2 off AWGN, each point until 200 failures (about +-14 %), at most 10^5 episodes, into
 # results/curves-channels/ (resumable): the files docs/figures/fig{1,2}_<channel>.{png,csv}. On flat
 # Rayleigh fading with receiver CSI, fast and block, against the average SNR -4 ... 14 dB (Fig. 2 at 0 dB),
-# the heuristics that run there (hc-search:info=shared runs on AWGN only), each also on AWGN at Fig. 1's
+# the heuristics that run there (hc-search:info=shared runs on AWGN only) and, on fast fading, the zoo's
+# default-recipe models of that channel (5 dB), each heuristic also on AWGN at Fig. 1's
 # SNRs (dashed, --awgn-reference; evaluated once for both fadings). On the BSC and the BEC with 8 bits a
 # step, HC (Bits) against pb (Fig. 2 at pb = 0.1 on the BSC and 0.7 on the BEC, where it fails in a few
 # per cent of the episodes of seed 1).
@@ -47,9 +48,8 @@ BSC_CURVES_ARGS := --channel bsc --bits 8 --policies hc-bits --pb-values 0.01 0.
 BEC_CURVES_ARGS := --channel bec --bits 8 --policies hc-bits --pb-values 0.1 0.2 0.3 0.4 0.5 0.6 0.7 0.8 0.9 --fig2-pb 0.7
 
 curves-channels: $(STAMP)
-	for fading in fast block; do \
-		$(BIN)/effcomm curves --out results/curves-channels $(RAYLEIGH_CURVES_ARGS) --fading $$fading $(CHANNEL_RULE) || exit 1; \
-	done
+	$(BIN)/effcomm curves --out results/curves-channels $(RAYLEIGH_CURVES_ARGS) --fading fast --zoo runs/zoo/index.csv $(CHANNEL_RULE)
+	$(BIN)/effcomm curves --out results/curves-channels $(RAYLEIGH_CURVES_ARGS) --fading block $(CHANNEL_RULE)
 	$(BIN)/effcomm curves --out results/curves-channels $(BSC_CURVES_ARGS) $(CHANNEL_RULE)
 	$(BIN)/effcomm curves --out results/curves-channels $(BEC_CURVES_ARGS) $(CHANNEL_RULE)
 

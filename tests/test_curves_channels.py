@@ -388,6 +388,9 @@ def test_the_committed_rayleigh_figures_hold_every_scheme_at_every_point(fading:
         assert list(rows[0]) == [*CURVES_CSV_FIELDS, *CHANNEL_FIELDS]
         _check_rule(rows)
         for r in rows:
+            if r["recipe"]:  # a learned row (the zoo's models of this channel): no info
+                assert r["info"] == "" and r["channel"] == "rayleigh"
+                continue
             assert r["info"] == (
                 "decentralized" if "decentralized" in r["policy"] or r["policy"] == "hc-search" else "shared"
             )
