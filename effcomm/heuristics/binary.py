@@ -292,8 +292,8 @@ def _record(config: GuideScoutConfig, n: int, rules: BitRules, scheme: str) -> F
     return FrameRecord(config, n, schedule, restart=channel.name == "bsc", box_switch=rules.box_switch)
 
 
-class BitGuideHalf:
-    """The guide of HC (Bits): reads o₁ = (g, p) only and sends this step's bits of the frame's index.
+class _BitHalf:
+    """What both halves of HC (Bits) keep: the constants and their own copy of the frame record.
 
     :param rules: the constants.
     """
@@ -309,6 +309,13 @@ class BitGuideHalf:
 
     def keep(self, idx: np.ndarray) -> None:
         self.record.keep(idx)
+
+
+class BitGuideHalf(_BitHalf):
+    """The guide of HC (Bits): reads o₁ = (g, p) only and sends this step's bits of the frame's index.
+
+    :param rules: the constants.
+    """
 
     def act(self, obs: GuideObservation) -> np.ndarray:
         """``(n, bits)`` reals ``2b − 1``, b the bit each use carries (items 1–2)."""
@@ -322,26 +329,20 @@ class BitGuideHalf:
         return 2.0 * bit - 1.0
 
 
-class BitScoutHalf:
+class BitScoutHalf(_BitHalf):
     """The scout of HC (Bits): reads o₂ = (m̂, p, ξ) only; sums the copies of each bit and moves.
 
     :param rules: the constants.
     """
 
-    name = "hc-bits"
-
-    def __init__(self, rules: BitRules) -> None:
-        self.rules = rules
-
     def reset(self, n: int, config: GuideScoutConfig) -> None:
-        self.config = config
-        self.record = _record(config, n, self.rules, self.name)
+        super().reset(n, config)
         self.n_max = self.record.schedule.length.shape[0] - 1
         self.sums = np.zeros((n, 2, max(self.n_max, 1)))
         self.target = np.tile(np.asarray(config.start, dtype=np.float64), (n, 1))
 
     def keep(self, idx: np.ndarray) -> None:
-        self.record.keep(idx)
+        super().keep(idx)
         self.sums = self.sums.take(idx, axis=0)
         self.target = self.target.take(idx, axis=0)
 
