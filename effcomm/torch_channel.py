@@ -30,11 +30,10 @@ from torch import nn
 from effcomm.channel import (
     CHANNEL_NAMES,
     AWGNChannel,
-    BinaryErasureChannel,
-    BinarySymmetricChannel,
     Channel,
     RayleighChannel,
     Realisation,
+    make_channel,
     project_unit_disk,
 )
 
@@ -68,25 +67,20 @@ def channel_spec(channel: Channel) -> dict[str, Any]:
 def channel_from_spec(spec: dict[str, Any] | None) -> Channel:
     """The channel a :func:`channel_spec` describes (None: AWGN, what a policy stored before channels were
     named). :raises ValueError: one line, for an unknown name or a bad parameter."""
+    from effcomm.envs.config import CHANNEL_PARAMETERS, GuideScoutConfig
+
     if spec is None:
         return AWGNChannel()
     if not isinstance(spec, dict) or "name" not in spec:
         raise ValueError(f"a policy's channel must be a mapping with a name, got {spec!r}")
     name, rest = spec["name"], {k: v for k, v in spec.items() if k != "name"}
-    known = {"awgn": set(), "rayleigh": {"fading", "csi"}, "bsc": {"bits", "pb"}, "bec": {"bits", "pb"}}
-    if name not in known:
+    if name not in CHANNEL_PARAMETERS:
         raise ValueError(f"unknown channel {name!r}; choose one of {', '.join(CHANNEL_NAMES)}")
-    if not set(rest) <= known[name]:
-        raise ValueError(
-            f"the {name} channel has no parameter(s) {', '.join(sorted(set(rest) - known[name]))}"
-        )
-    if name == "rayleigh":
-        return RayleighChannel(0.0, **rest)
-    if name == "bsc":
-        return BinarySymmetricChannel(**rest)
-    if name == "bec":
-        return BinaryErasureChannel(**rest)
-    return AWGNChannel()
+    extra = sorted(set(rest) - set(CHANNEL_PARAMETERS[name]))
+    if extra:
+        raise ValueError(f"the {name} channel has no parameter(s) {', '.join(extra)}")
+    # The config validates the parameters and make_channel builds the channel, at 0 dB: the SNR is the env's.
+    return make_channel(GuideScoutConfig(channel=name, snr_db=0.0, **rest))
 
 
 def same_channel(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
