@@ -138,6 +138,17 @@ class EvalImages:
         self._constellation: dict[str, Any] | None = None
         self._frames: Any = None
 
+    def _require_symbols(self) -> None:
+        """Refuse, in one line, a binary channel: the pictures draw complex symbols."""
+        from effcomm.channel import make_channel
+
+        channel = make_channel(self.config)
+        if channel.bits:
+            raise ValueError(
+                f"EvalImages draws complex symbols: the {channel.describe()} channel's messages are "
+                f"{channel.bits} signs a step"
+            )
+
     def _constellation_canvas(self) -> dict[str, Any]:
         """The constellation's figure, laid out and drawn once; the artists that change are animated."""
         from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -192,6 +203,7 @@ class EvalImages:
         :param policy: a :class:`~effcomm.policies.BatchedPolicy` (e.g. the training model's actors).
         :param label: text above the panels (e.g. the training step).
         """
+        self._require_symbols()
         from effcomm.constellations import collect_messages
 
         messages = collect_messages(policy, self.config, self.episodes, self.seed)
@@ -229,6 +241,7 @@ class EvalImages:
         :param policy: a :class:`~effcomm.policies.BatchedPolicy`.
         :param label: frame title.
         """
+        self._require_symbols()
         from effcomm.channel import project_unit_disk
         from effcomm.render import FrameRenderer, trace_frames
         from effcomm.rollout import Trace

@@ -251,9 +251,12 @@ def init_networks(model: Any, source: Any, config: Any, name: str) -> None:
 
 
 def draws_pictures(config: Any) -> bool:
-    """Whether the evaluations log the constellation and rollout pictures: not on a binary channel, whose
-    messages are ``bits`` signs (the pictures draw complex symbols). :param config: the game."""
-    return getattr(config, "channel", "awgn") not in ("bsc", "bec")
+    """Whether the evaluations log the constellation and rollout pictures: not on a channel that sends
+    bits (:attr:`~effcomm.channel.Channel.sends_bits`), whose messages are ``bits`` signs (the pictures
+    draw complex symbols). :param config: the game."""
+    from effcomm.channel import channel_class
+
+    return not channel_class(getattr(config, "channel", "awgn")).sends_bits
 
 
 def rmaddpg_eval_callback(config: Any, **kwargs: Any) -> BatchedEvalCallback:

@@ -49,7 +49,8 @@ from pathlib import Path
 from typing import Any
 
 from agents.train import HELDOUT_STREAM_OFFSET, PROJECT_ROOT
-from effcomm.curves import BINARY_CHANNELS, ZooRow, channel_refusal, read_zoo_index, zoo_channel
+from effcomm.channel import channel_class, make_channel
+from effcomm.curves import ZooRow, channel_refusal, read_zoo_index, sends_bits, zoo_channel
 from effcomm.provenance import describe, evaluation_stamp, sha256_file
 
 INDEX = PROJECT_ROOT / "runs" / "zoo" / "index.csv"
@@ -90,10 +91,11 @@ def equal_terms(config: Any) -> str | None:
 
     :param config: the row's :class:`~effcomm.envs.config.GuideScoutConfig`.
     """
-    if config.channel in BINARY_CHANNELS:
+    if sends_bits(config):
         return BINARY_EQUAL_TERMS
-    if config.channel == "rayleigh" and not config.csi:
-        return PILOT_EQUAL_TERMS if config.fading == "block" else None
+    channel = make_channel(config)
+    if channel.fading is not None and not channel.csi:
+        return PILOT_EQUAL_TERMS if channel.fading == "block" else None
     return EQUAL_TERMS
 
 
@@ -164,7 +166,7 @@ def same_point(saved: dict[str, Any], config: Any) -> bool:
     theirs, mine = config_columns({k: saved[k] for k in CHANNEL_FIELDS if k in saved}), config_columns(want)
     if any(theirs[key] != mine[key] for key in CHANNEL_FIELDS):
         return False
-    binary = config.channel in BINARY_CHANNELS
+    binary = sends_bits(config)
     if (
         (not binary and float(saved.get("snr_db", float("nan"))) != float(want["snr_db"]))
         or int(saved.get("steps_max", -1)) != int(want["steps_max"])
@@ -363,7 +365,7 @@ def compare(
         mine = evaluate_model(model, config, episodes, stream, workers)
     baselines = {} if baselines is None else baselines
     awgn = config.channel == "awgn"
-    binary = config.channel in BINARY_CHANNELS
+    binary = sends_bits(config)
     record: dict[str, Any] = {
         "path": row.listed,
         "algo": row.algo,
@@ -428,8 +430,6 @@ def _refusal(spec: str | None, config: Any) -> str | None:
 
 def _describe(config: Any) -> str:
     """The channel in words (``rayleigh (fast, no CSI)``; on a binary channel with its ``pb``)."""
-    from effcomm.channel import make_channel
-
     return make_channel(config).describe()
 
 
@@ -567,9 +567,15 @@ def _channel_flags(config: Any) -> str:
     ``--channel bsc --bits 8 --pb 0.05`` (none on AWGN). :param config: the game."""
     if config.channel == "awgn":
         return ""
-    if config.channel == "rayleigh":
-        return f"--channel rayleigh --fading {config.fading}" + ("" if config.csi else " --no-csi")
-    return f"--channel {config.channel} --bits {config.bits} --pb {config.pb:g}"
+    flags = [f"--channel {config.channel}"]
+    for name in channel_class(config.channel).parameters:  # the config's flags (effcomm.arguments)
+        value, flag = getattr(config, name), "--" + name.replace("_", "-")
+        if isinstance(value, bool):  # a switch: only where it is off its default (--no-csi)
+            default = getattr(type(config)(), name)
+            flags += [] if value == default else [("--no-" if default else "--") + name.replace("_", "-")]
+        else:
+            flags.append(f"{flag} {value:g}" if isinstance(value, float) else f"{flag} {value}")
+    return " ".join(flags)
 
 
 def _channel_intro(config: Any, comparison: dict[str, Any]) -> str:
@@ -623,7 +629,7 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
     cfg = yaml.safe_load((run_dir / "config.yml").read_text())
     env = cfg["env"]
     channel = GuideScoutConfig(**{key: env[key] for key in CHANNEL_FIELDS if key in env})
-    awgn, binary = channel.channel == "awgn", channel.channel in BINARY_CHANNELS
+    awgn, binary = channel.channel == "awgn", sends_bits(channel)
     rel = run_dir.resolve()
     rel = rel.relative_to(PROJECT_ROOT) if rel.is_relative_to(PROJECT_ROOT) else rel
     learner = ALGO_TITLES.get(str(cfg.get("algo")), str(cfg.get("algo")))

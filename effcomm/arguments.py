@@ -17,10 +17,13 @@ SWITCH_OFF_HELP = {"context": "the scout does not observe ξ (the no-context abl
 
 def add_config_arguments(p: argparse.ArgumentParser, defaults: bool = True, skip: Sequence[str] = ()) -> None:
     """One flag per field of :class:`GuideScoutConfig` (``--snr-db``, ``--steps-max``, ``--height``, …,
-    ``--no-context``), with the field's type, default and help: the config is the one place they are
-    written. :param p: the (sub)parser. :param defaults: show the dataclass defaults; False leaves every
-    flag ``None`` when absent (``effcomm train`` then takes the env id's values). :param skip: fields
-    that get no flag here (a sweep takes lists of them)."""
+    ``--no-context``), with the field's type, default, choices and help: the config is the one place they
+    are written. A field's choices are its ``Literal``'s, or its metadata's ``choices`` (a callable is
+    called when the parser is built: ``--channel`` offers the channels registered by then).
+
+    :param p: the (sub)parser. :param defaults: show the dataclass defaults; False leaves every flag
+        ``None`` when absent (``effcomm train`` then takes the env id's values). :param skip: fields that
+        get no flag here (a sweep takes lists of them)."""
     hints = typing.get_type_hints(GuideScoutConfig)
     for f in dataclasses.fields(GuideScoutConfig):
         if f.name in skip:
@@ -40,7 +43,10 @@ def add_config_arguments(p: argparse.ArgumentParser, defaults: bool = True, skip
             )
             continue
         extra = dict(f.metadata.get("argparse", {}))  # e.g. nargs/metavar/type of a non-scalar field
-        choices = None if extra else (typing.get_args(hints[f.name]) or None)
+        listed = f.metadata.get("choices")  # a callable is asked now (the channels: the registry's names)
+        choices = listed() if callable(listed) else listed
+        if choices is None and not extra:
+            choices = typing.get_args(hints[f.name]) or None
         kind = extra.pop("type", str if choices else hints[f.name])
         default = f.default if defaults else None
         shown = f" (default {f.default})" if defaults else " (default: the env id's)"

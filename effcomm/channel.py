@@ -30,14 +30,20 @@ the channel refuses, with a one-line ``ValueError``, where a coherent estimator 
 channel without CSI). Names follow Sionna's where they serve: ``no`` is the noise variance σ_z² (Sionna's
 ``AWGN`` layer's ``no``), ``ebno_db``-style dB values are plain floats here (``snr_db``).
 
-:func:`make_channel` builds a config's channel (``GuideScoutConfig.channel`` and its parameters).
+:func:`make_channel` builds a config's channel (``GuideScoutConfig.channel`` and its parameters)
+through the registry :data:`CHANNELS`: each channel class is registered with :func:`register_channel` and
+declares what the rest of the project asks of a channel (its config ``parameters``, whether it
+``sends_bits``, its figure ``tag`` and its inverse, Fig. 1's ``axis_label``, the binary channels' gumbel
+relaxation ``soft_apply``), so that a new channel is one class plus its heuristic receivers
+(docs/channels.md).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, TypeVar, cast
 
 import numpy as np
 
@@ -52,11 +58,12 @@ _SQRT_HALF = math.sqrt(0.5)
 #: ``h = FADING_STD·(ε_re + j ε_im)``.
 FADING_STD = _SQRT_HALF
 
-#: The channels a config can name (``GuideScoutConfig.channel``).
-ChannelName = Literal["awgn", "rayleigh", "bsc", "bec"]
+#: A channel's name as a config gives it (``GuideScoutConfig.channel``): one of :func:`channel_names`.
+ChannelName = str
 #: How often a Rayleigh channel's gain is drawn.
 Fading = Literal["fast", "block"]
-CHANNEL_NAMES: tuple[str, ...] = ("awgn", "rayleigh", "bsc", "bec")
+#: The config fields a channel may take as its parameters (besides ``snr_db``), in the config's order.
+PARAMETER_FIELDS: tuple[str, ...] = ("fading", "csi", "bits", "pb")
 #: The most channel uses (bits) a step of a binary channel may have.
 BITS_MAX = 64
 FADING_KINDS: tuple[str, ...] = ("fast", "block")
@@ -154,19 +161,90 @@ class Channel:
     """The channel interface (module docstring). A new channel is one subclass plus its heuristic
     receivers; the game, the wrappers and the learners use only these members.
 
-    :attr name: the config's name of the channel.
+    What a channel class declares (class attributes, read by the config, the figures, the zoo and the
+    learners; :func:`register_channel` makes it nameable):
+
+    :attr name: the config's name of the channel (``GuideScoutConfig.channel``).
+    :attr parameters: the config fields it takes besides ``snr_db`` (a subset of
+        :data:`PARAMETER_FIELDS`, e.g. ``("fading", "csi")``); a config keeps the others at their defaults.
+    :attr sends_bits: the guide sends ``bits`` signs a step (no SNR: ``snr_db`` is not used, Fig. 1 is
+        drawn against ``pb``), else one complex symbol.
+    :attr axis_label: Fig. 1's x label.
+    :attr coherent: ``m̂ = h·P(m) + z`` with ``h = 1`` (no fading) or the gain the scout may be told:
+        the model HC's coherent receivers assume (:meth:`require_coherent` refuses the others).
+    :attr bit_errors: a binary channel's errors as HC (Bits) decodes them: ``"flip"`` (each use flipped
+        with probability pb, whatever its sign), ``"erasure"`` (erased with probability pb), or None
+        (HC (Bits) has no receiver for it and refuses it).
     :attr fading: ``None`` (no gain), ``"fast"`` (standard normals for h every step) or ``"block"``
-        (once per episode): what the environment draws besides z.
+        (once per episode): what the environment draws besides z. A class whose default is not None is
+        a fading channel.
     :attr csi: whether the receiver observes the gain h.
     """
 
     name: ClassVar[str]
+    parameters: ClassVar[tuple[str, ...]] = ()
+    sends_bits: ClassVar[bool] = False
+    axis_label: ClassVar[str] = "SNR (dB)"
+    coherent: ClassVar[bool] = False
+    bit_errors: ClassVar[str | None] = None
     fading: Fading | None = None
     csi: bool = False
     snr_db: float
     #: Real channel uses a step for a binary channel (the message is ``(n, bits)`` reals), 0 for a
     #: complex channel (the message is one complex symbol a row).
     bits: int = 0
+
+    @classmethod
+    def from_config(cls, config: Any, snr_db: float) -> Channel:
+        """The channel of a config: the class built from ``snr_db`` (not for a channel that sends bits)
+        and the config's values of :attr:`parameters`.
+
+        :param config: a :class:`~effcomm.envs.config.GuideScoutConfig` (or anything with the fields).
+        :param snr_db: the SNR to use (the config's, or a row's drawn from ``snr_db_range``).
+        """
+        params = {name: getattr(config, name) for name in cls.parameters}
+        build = cast(Callable[..., Channel], cls)
+        return build(**params) if cls.sends_bits else build(snr_db=snr_db, **params)
+
+    def tag(self) -> str:
+        """The channel's part of a figure's file name and its zoo index name (``fig1_<tag>.png``): its name
+        and the parameters a trained policy is specific to (``rayleigh-fast-csi``, ``bsc-8``); ``""`` on
+        AWGN. Inverted by :meth:`fields_from_tag`."""
+        return self.name
+
+    @classmethod
+    def fields_from_tag(cls, rest: str) -> dict[str, Any]:
+        """The config fields (besides ``channel``) that :meth:`tag` names: the inverse of :meth:`tag`.
+
+        :param rest: the tag after ``"<name>-"`` (``""`` for a tag that is the name alone).
+        :raises ValueError: a tag this class never makes (checked again by the caller, who makes the tag
+            again from the fields).
+        """
+        if rest:
+            raise ValueError(f"the {cls.name} channel's tag is {cls.name!r} alone, got {rest!r} after it")
+        return {}
+
+    @classmethod
+    def tag_pattern(cls) -> str:
+        """What :meth:`tag` makes, for a message: ``rayleigh-<fast|block>-<csi|nocsi>``, ``bsc-<bits>``."""
+        return cls.name
+
+    def title(self) -> str:
+        """The channel as figures' titles and messages name it, without the operating point that is a
+        figure's axis (``pb``): ``rayleigh (fast, CSI)``, ``bsc (8 bits)``."""
+        return self.describe()
+
+    def soft_apply(self, soft_x: Any, e: Any) -> Any:
+        """A binary channel's relaxed m̂ (the ``gumbel`` relaxation of
+        :class:`~effcomm.torch_channel.ChannelLayer`): its :meth:`apply` with the signs relaxed to
+        ``soft_x = tanh(m/τ)`` and the mask to the relaxed ``e ∈ (0, 1)``.
+
+        :param soft_x: ``(..., bits)`` relaxed signs. :param e: ``(..., bits)`` relaxed mask.
+        :raises ValueError: one line, for a channel without a relaxation.
+        """
+        raise ValueError(
+            f"the {self.describe()} channel has no gumbel relaxation (use binary_relaxation=ste)"
+        )
 
     @property
     def normals_per_step(self) -> int:
@@ -238,6 +316,11 @@ class Channel:
                 f"{scheme} sends complex symbols: the {self.describe()} channel sends bits "
                 "(its quantized scheme is hc-bits)"
             )
+        if not self.coherent:
+            raise ValueError(
+                f"{scheme} assumes m̂ = h·P(m) + z (h = 1, or the gain the scout is told): the "
+                f"{self.describe()} channel is not of that form"
+            )
         if self.fading is not None and not self.csi:
             raise ValueError(
                 f"{scheme} needs the fading gain at the scout: the {self.describe()} channel gives none "
@@ -274,6 +357,49 @@ class Channel:
         return self.name
 
 
+#: The registered channels by name, in registration order (:func:`register_channel`).
+CHANNELS: dict[str, type[Channel]] = {}
+_C = TypeVar("_C", bound=type[Channel])
+
+
+def register_channel(cls: _C) -> _C:
+    """Make a channel class nameable by configs (``GuideScoutConfig(channel=cls.name)``), the command line
+    (``--channel``), the figures and the learners: a class decorator that fills :data:`CHANNELS`.
+
+    :param cls: a :class:`Channel` subclass with its class attributes (:class:`Channel`'s docstring).
+    :raises ValueError: one line, for a name already registered or a parameter that is no config field.
+    """
+    name = getattr(cls, "name", None)
+    if not isinstance(name, str) or not name or not all(c.isalnum() or c in "-_" for c in name):
+        raise ValueError(f"a channel's name must be a word of letters, digits, - or _, got {name!r}")
+    if name in CHANNELS:
+        raise ValueError(f"channel {name!r} is registered already ({CHANNELS[name].__qualname__})")
+    unknown = [p for p in cls.parameters if p not in PARAMETER_FIELDS]
+    if unknown:
+        raise ValueError(
+            f"channel {name!r}: {', '.join(unknown)} is no config field (the channels' parameters are "
+            f"{', '.join(PARAMETER_FIELDS)})"
+        )
+    CHANNELS[name] = cls
+    return cls
+
+
+def channel_names() -> tuple[str, ...]:
+    """The registered channels' names, in registration order (``awgn``, ``rayleigh``, ``bsc``, ``bec``, …)."""
+    return tuple(CHANNELS)
+
+
+def channel_class(name: str) -> type[Channel]:
+    """The registered channel class of a name.
+
+    :param name: a channel's name. :raises ValueError: one line, listing the registered names.
+    """
+    try:
+        return CHANNELS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown channel {name!r}; choose one of {', '.join(CHANNELS)}") from None
+
+
 def equalise(mhat: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A coherent receiver's zero-forcing step: ``(m̂/h, |h|²)``. ``m̂/h = P(m) + z/h``, whose noise has
     ``|h|²`` times less precision than z's, so an estimator of AWGN weighs this use by ``|h|²``.
@@ -293,6 +419,7 @@ def _pairs_mul(h: Any, x: Any, xp: Any) -> Any:
     return xp.cat([re, im], dim=-1)
 
 
+@register_channel
 @dataclass(frozen=True)
 class AWGNChannel(Channel):
     """Complex AWGN channel ``m̂ = P(m) + z`` with ``z ~ CN(0, σ_z²)`` (paper Sec. III); Sionna's ``AWGN``.
@@ -301,10 +428,15 @@ class AWGNChannel(Channel):
     """
 
     name: ClassVar[str] = "awgn"
+    coherent: ClassVar[bool] = True
     snr_db: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "snr_db", validate_snr_db(self.snr_db))
+
+    def tag(self) -> str:
+        """``""``: the AWGN figures are ``fig1.*`` / ``fig2.*``, as always (its zoo name is ``awgn``)."""
+        return ""
 
     @property
     def noise_var(self) -> float:
@@ -350,6 +482,7 @@ class AWGNChannel(Channel):
         return self.apply(m, Realisation(z=self.noise_std_per_axis * eps), xp=torch)
 
 
+@register_channel
 @dataclass(frozen=True)
 class RayleighChannel(Channel):
     """Flat Rayleigh fading ``m̂ = h·P(m) + z``, ``h ~ CN(0, 1)``, ``z ~ CN(0, σ_z²)`` (Sionna's
@@ -362,6 +495,9 @@ class RayleighChannel(Channel):
     """
 
     name: ClassVar[str] = "rayleigh"
+    parameters: ClassVar[tuple[str, ...]] = ("fading", "csi")
+    axis_label: ClassVar[str] = "average SNR E|h|²/σ_z² (dB)"
+    coherent: ClassVar[bool] = True
     snr_db: float = 0.0
     fading: Fading = "fast"
     csi: bool = True
@@ -388,6 +524,19 @@ class RayleighChannel(Channel):
     def describe(self) -> str:
         return f"rayleigh ({self.fading}, {'CSI' if self.csi else 'no CSI'})"
 
+    def tag(self) -> str:
+        """``rayleigh-<fading>-<csi|nocsi>``."""
+        return f"{self.name}-{self.fading}-{'csi' if self.csi else 'nocsi'}"
+
+    @classmethod
+    def fields_from_tag(cls, rest: str) -> dict[str, Any]:
+        fading, _, csi = rest.partition("-")
+        return {"fading": fading, "csi": csi == "csi"}
+
+    @classmethod
+    def tag_pattern(cls) -> str:
+        return f"{cls.name}-<{'|'.join(FADING_KINDS)}>-<csi|nocsi>"
+
 
 @dataclass(frozen=True)
 class _Binary(Channel):
@@ -399,6 +548,9 @@ class _Binary(Channel):
     """
 
     name: ClassVar[str] = "binary"
+    parameters: ClassVar[tuple[str, ...]] = ("bits", "pb")
+    sends_bits: ClassVar[bool] = True
+    axis_label: ClassVar[str] = "probability pb"
     bits: int = 8
     pb: float = 0.1
     snr_db: float = 0.0
@@ -434,7 +586,23 @@ class _Binary(Channel):
     def describe(self) -> str:
         return f"{self.name} ({self.bits} bits, pb={self.pb:g})"
 
+    def title(self) -> str:
+        return f"{self.name} ({self.bits} bits)"
 
+    def tag(self) -> str:
+        """``<name>-<bits>`` (``pb``, like the SNR, is an operating point, not part of the tag)."""
+        return f"{self.name}-{self.bits}"
+
+    @classmethod
+    def fields_from_tag(cls, rest: str) -> dict[str, Any]:
+        return {"bits": int(rest) if rest.isdigit() else 0}
+
+    @classmethod
+    def tag_pattern(cls) -> str:
+        return f"{cls.name}-<bits>"
+
+
+@register_channel
 @dataclass(frozen=True)
 class BinarySymmetricChannel(_Binary):
     """The binary symmetric channel (Sionna's ``BinarySymmetricChannel``, bipolar): each of the ``bits`` uses
@@ -444,6 +612,8 @@ class BinarySymmetricChannel(_Binary):
     """
 
     name: ClassVar[str] = "bsc"
+    axis_label: ClassVar[str] = "crossover probability pb"
+    bit_errors: ClassVar[str | None] = "flip"
 
     @property
     def realisation_key(self) -> str:
@@ -457,7 +627,12 @@ class BinarySymmetricChannel(_Binary):
             return np.where(f, -x, x)
         return x * (1.0 - 2.0 * f.to(x.dtype))
 
+    def soft_apply(self, soft_x: Any, e: Any) -> Any:
+        """``x̃·(1 − 2ẽ)``: the relaxed flip."""
+        return soft_x * (1.0 - 2.0 * e)
 
+
+@register_channel
 @dataclass(frozen=True)
 class BinaryErasureChannel(_Binary):
     """The binary erasure channel (Sionna's ``BinaryErasureChannel``, bipolar): each of the ``bits`` uses is
@@ -467,6 +642,8 @@ class BinaryErasureChannel(_Binary):
     """
 
     name: ClassVar[str] = "bec"
+    axis_label: ClassVar[str] = "erasure probability pb"
+    bit_errors: ClassVar[str | None] = "erasure"
 
     @property
     def realisation_key(self) -> str:
@@ -479,6 +656,10 @@ class BinaryErasureChannel(_Binary):
         if xp is np:
             return np.where(e, 0.0, x)
         return x * (1.0 - e.to(x.dtype))
+
+    def soft_apply(self, soft_x: Any, e: Any) -> Any:
+        """``x̃·(1 − ẽ)``: the relaxed erasure."""
+        return soft_x * (1.0 - e)
 
 
 def validate_probability(pb: Any) -> float:
@@ -504,19 +685,12 @@ def _normal_quantile(p: float) -> float:
 
 
 def make_channel(config: Any, snr_db: float | None = None) -> Channel:
-    """The channel a :class:`~effcomm.envs.config.GuideScoutConfig` names.
+    """The channel a :class:`~effcomm.envs.config.GuideScoutConfig` names, built by its registered class
+    (:meth:`Channel.from_config`).
 
-    :param config: the game's parameters (``channel``, ``snr_db``, ``fading``, ``csi``).
+    :param config: the game's parameters (``channel``, ``snr_db`` and the channel's parameters).
     :param snr_db: the SNR to use instead of the config's (e.g. a row's SNR drawn from ``snr_db_range``).
+    :raises ValueError: one line, for a name that is not registered.
     """
     snr = config.snr_db if snr_db is None else snr_db
-    name = getattr(config, "channel", "awgn")
-    if name == "awgn":
-        return AWGNChannel(snr)
-    if name == "rayleigh":
-        return RayleighChannel(snr, fading=config.fading, csi=config.csi)
-    if name == "bsc":
-        return BinarySymmetricChannel(bits=config.bits, pb=config.pb)
-    if name == "bec":
-        return BinaryErasureChannel(bits=config.bits, pb=config.pb)
-    raise ValueError(f"unknown channel {name!r}; choose one of {', '.join(CHANNEL_NAMES)}")
+    return channel_class(getattr(config, "channel", "awgn")).from_config(config, snr)

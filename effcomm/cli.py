@@ -511,7 +511,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_curves(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from effcomm.channel import validate_snr_db
+    from effcomm.channel import CHANNELS, make_channel, validate_snr_db
     from effcomm.curves import (
         DEFAULT_ZOO_ALGOS,
         DEFAULT_ZOO_RECIPES,
@@ -521,11 +521,12 @@ def _cmd_curves(args: argparse.Namespace) -> int:
         channel_words,
         fig1_axis,
         make_curves,
+        sends_bits,
         summary_table,
     )
 
     base = config_from_args(args, skip=_CURVES_NO_FLAG)  # the channel (its flags validated there)
-    binary = base.channel in ("bsc", "bec")
+    binary = sends_bits(base)
     snr_flags = [f"--snr-{n}" for n in ("min", "max", "step") if getattr(args, f"snr_{n}") is not None]
     if binary and snr_flags:
         raise ValueError(
@@ -533,9 +534,11 @@ def _cmd_curves(args: argparse.Namespace) -> int:
         )
     for value, flag in ((args.pb_values, "--pb-values"), (args.fig2_pb, "--fig2-pb")):
         if value is not None and not binary:
-            raise ValueError(f"{flag} is for --channel bsc or bec, not {base.channel}")
-    if args.awgn_reference and base.channel != "rayleigh":
-        raise ValueError(f"--awgn-reference is for --channel rayleigh, not {base.channel}")
+            bitwise = " or ".join(name for name, kind in CHANNELS.items() if kind.sends_bits)
+            raise ValueError(f"{flag} is for --channel {bitwise}, not {base.channel}")
+    if args.awgn_reference and make_channel(base).fading is None:  # the same average SNR: fading only
+        fading = " or ".join(name for name, kind in CHANNELS.items() if kind.fading is not None)
+        raise ValueError(f"--awgn-reference is for --channel {fading}, not {base.channel}")
     snr_step = 1.0 if args.snr_step is None else args.snr_step
     if not snr_step > 0:
         raise ValueError(f"--snr-step must be > 0, got {snr_step}")

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from effcomm.channel import CHANNELS, channel_class, channel_names, make_channel
 from effcomm.envs.config import CHANNEL_FIELDS, GuideScoutConfig, config_columns
 from effcomm.evaluation import EvalResult, failure_probability, stopping_rule
 from effcomm.io import atomic_write, atomic_write_text
@@ -56,8 +57,6 @@ FIG2_STEPS = (40, 45, 50, 55)
 FIG1_PBS = (0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
 #: Fig. 2's ``pb`` on a binary channel (the config's default).
 FIG2_PB = 0.1
-#: The channels without an SNR: Fig. 1 is drawn against ``pb`` there.
-BINARY_CHANNELS = ("bsc", "bec")
 #: Columns of :func:`results_csv` (the fields of ``effcomm eval``'s JSON; :mod:`effcomm.sweep` builds
 #: its own columns on these).
 CSV_FIELDS = (
@@ -110,17 +109,24 @@ DEFAULT_ZOO_ALGOS = ("rmaddpg",)
 _SNR_TOL = 1e-6
 
 
+def sends_bits(channel: GuideScoutConfig | str) -> bool:
+    """Whether a channel sends bits (:attr:`~effcomm.channel.Channel.sends_bits`): it has no SNR, Fig. 1 is
+    drawn against ``pb`` and a zoo row gives ``pb`` in place of ``snr_db``.
+
+    :param channel: a game, or a registered channel's name (an unknown name: False).
+    """
+    name = channel if isinstance(channel, str) else channel.channel
+    return name in CHANNELS and CHANNELS[name].sends_bits
+
+
 def channel_tag(config: GuideScoutConfig) -> str:
-    """The channel's part of a figure's file name: ``""`` on AWGN (``fig1.png``, as always),
-    ``rayleigh-fast-csi`` / ``rayleigh-block-nocsi`` …, ``bsc-8`` / ``bec-8`` (the bits a step).
+    """The channel's part of a figure's file name (:meth:`~effcomm.channel.Channel.tag`): ``""`` on AWGN
+    (``fig1.png``, as always), ``rayleigh-fast-csi`` / ``rayleigh-block-nocsi`` …, ``bsc-8`` / ``bec-8``
+    (the bits a step).
 
     :param config: the figure's game (its channel and the channel's parameters).
     """
-    if config.channel == "awgn":
-        return ""
-    if config.channel == "rayleigh":
-        return f"rayleigh-{config.fading}-{'csi' if config.csi else 'nocsi'}"
-    return f"{config.channel}-{config.bits}"
+    return make_channel(config).tag()
 
 
 def zoo_channel(config: GuideScoutConfig) -> str:
@@ -133,27 +139,26 @@ def zoo_channel(config: GuideScoutConfig) -> str:
 
 def zoo_channel_fields(name: str) -> dict[str, Any]:
     """The channel fields of :class:`~effcomm.envs.config.GuideScoutConfig` (``channel``, ``fading``,
-    ``csi``, ``bits``) that :func:`zoo_channel` names ``name``: the inverse of :func:`zoo_channel`,
-    checked by making the name again from them.
+    ``csi``, ``bits``) that :func:`zoo_channel` names ``name``: the inverse of :func:`zoo_channel`
+    (the registered channel whose name the tag starts with, and its
+    :meth:`~effcomm.channel.Channel.fields_from_tag`), checked by making the name again from them.
 
     :param name: ``awgn``, ``rayleigh-fast-csi``, ``rayleigh-block-nocsi``, ``bsc-8``, ….
     :raises ValueError: a name :func:`zoo_channel` never makes (one line).
     """
-    kind, _, rest = name.partition("-")
-    fields: dict[str, Any] = {"channel": kind}
-    if kind == "rayleigh":
-        fading, _, csi = rest.partition("-")
-        fields |= {"fading": fading, "csi": csi == "csi"}
-    elif kind in BINARY_CHANNELS:
-        fields["bits"] = int(rest) if rest.isdigit() else 0
-    try:
-        again = zoo_channel(GuideScoutConfig(**fields))
-    except (ValueError, TypeError):
-        again = None
+    kinds = [k for k in channel_names() if name == k or name.startswith(k + "-")]
+    again, fields = None, {}
+    if kinds:
+        kind = max(kinds, key=len)  # the longest name that fits ("a-b-4" is channel "a-b"'s, not "a"'s)
+        try:
+            fields = {"channel": kind, **CHANNELS[kind].fields_from_tag(name[len(kind) + 1 :])}
+            again = zoo_channel(GuideScoutConfig(**fields))
+        except (ValueError, TypeError):
+            again = None
     if again != name:
+        patterns = ", ".join(cls.tag_pattern() for cls in CHANNELS.values())
         raise ValueError(
-            f"unknown channel {name!r}: expected awgn, rayleigh-<fast|block>-<csi|nocsi> or "
-            "<bsc|bec>-<bits> (e.g. rayleigh-fast-csi, bsc-8)"
+            f"unknown channel {name!r}: expected one of {patterns} (e.g. rayleigh-fast-csi, bsc-8)"
         )
     return fields
 
@@ -175,27 +180,20 @@ def curves_fields(config: GuideScoutConfig) -> tuple[str, ...]:
 
 
 def fig1_axis(config: GuideScoutConfig) -> str:
-    """Fig. 1's x field: ``snr_db`` (the average SNR on fading), or ``pb`` on a binary channel."""
-    return "pb" if config.channel in BINARY_CHANNELS else "snr_db"
+    """Fig. 1's x field: ``snr_db`` (the average SNR on fading), or ``pb`` on a channel that sends bits."""
+    return "pb" if sends_bits(config) else "snr_db"
 
 
 def _fig1_label(config: GuideScoutConfig) -> str:
-    if config.channel == "rayleigh":
-        return "average SNR E|h|²/σ_z² (dB)"
-    if config.channel == "bsc":
-        return "crossover probability pb"
-    if config.channel == "bec":
-        return "erasure probability pb"
-    return "SNR (dB)"
+    """Fig. 1's x label (:attr:`~effcomm.channel.Channel.axis_label`). :param config: the figure's game."""
+    return channel_class(config.channel).axis_label
 
 
 def channel_words(config: GuideScoutConfig) -> str:
-    """The channel as titles and messages name it: ``rayleigh (fast, CSI)``, ``bsc (8 bits)`` (a figure's
-    ``pb`` is its axis, or Fig. 2's, so it is left out). :param config: the figure's game."""
-    from effcomm.channel import make_channel
-
-    text = make_channel(config).describe()
-    return text.split(", pb=")[0] + ")" if config.channel in BINARY_CHANNELS else text
+    """The channel as titles and messages name it (:meth:`~effcomm.channel.Channel.title`):
+    ``rayleigh (fast, CSI)``, ``bsc (8 bits)`` (a figure's ``pb`` is its axis, or Fig. 2's, so it is left
+    out). :param config: the figure's game."""
+    return make_channel(config).title()
 
 
 def channel_refusal(spec: str, config: GuideScoutConfig) -> str | None:
@@ -384,7 +382,7 @@ def read_zoo_index(
             channel = zoo_channel_fields(values["channel"])["channel"] if values["channel"] else ""
         except ValueError as exc:
             raise ValueError(f"{where}: {exc}") from None
-        binary = channel in BINARY_CHANNELS
+        binary = sends_bits(channel)
         required = [f for f in (*ZOO_FIELDS, "channel") if not (binary and f == "snr_db")]
         empty = [f for f in required if not values[f]] + (["pb"] if binary and not values["pb"] else [])
         if empty:
@@ -440,7 +438,7 @@ def _row_point(values: Mapping[str, str], channel: str) -> tuple[float | None, f
     no SNR; the other one must be empty. :raises ValueError: one line."""
     from effcomm.channel import validate_probability
 
-    if channel in BINARY_CHANNELS:
+    if sends_bits(channel):
         if values["snr_db"]:
             raise ValueError(f"snr_db must be empty on the {channel} channel (no SNR; pb is the point)")
         return None, validate_probability(values["pb"])
@@ -774,7 +772,7 @@ def fig1_configs(
     :param base: the game, its channel included. :param snrs: the SNRs (dB). :param pbs: the ``pb``
         grid (binary channels). :param steps_max: Fig. 1's episode length.
     """
-    if base.channel in BINARY_CHANNELS:
+    if sends_bits(base):
         return [base.replace(pb=pb, steps_max=steps_max) for pb in pbs]
     return [base.replace(snr_db=s, steps_max=steps_max) for s in snrs]
 
@@ -814,18 +812,18 @@ def figure_jobs(
         channel's jobs).
     """
     fig1_cfgs = fig1_configs(base, snrs, pbs, fig1_steps)
-    if base.channel in BINARY_CHANNELS:
+    if sends_bits(base):
         fig2_cfgs = [base.replace(pb=fig2_pb, steps_max=n) for n in steps_list]
     else:
         fig2_cfgs = [base.replace(snr_db=fig2_snr, steps_max=n) for n in steps_list]
     if awgn_reference and base.channel != "awgn":
-        if base.channel != "rayleigh":
-            raise ValueError(f"an AWGN reference needs an SNR: the {base.channel} channel has none")
+        if make_channel(base).fading is None:  # the AWGN curve at the same average SNR: fading only
+            raise ValueError(f"an AWGN reference is for a fading channel, not the {base.channel} channel")
         awgn = base.replace(channel="awgn", fading="fast", csi=True)
         fig1_cfgs += [awgn.replace(snr_db=s, steps_max=fig1_steps) for s in snrs]
     fig1: list[_Job] = [(spec, spec, cfg, None, "") for spec in policies for cfg in fig1_cfgs]
     fig2: list[_Job] = [(spec, spec, cfg, None, "") for spec in policies for cfg in fig2_cfgs]
-    binary = base.channel in BINARY_CHANNELS
+    binary = sends_bits(base)
     axis, grid, fig2_at = ("pb", pbs, fig2_pb) if binary else ("snr_db", snrs, fig2_snr)
     for row in zoo_rows:
         at = row.pb if binary else row.snr_db
@@ -1052,8 +1050,8 @@ def make_curves(
         steps_axis = np.arange(min(steps_list), max(steps_list) + 1)
         bounds1 = _bounds_vs_snr(snr_axis, fig1_steps, n_messages)
         bounds2 = _bounds_vs_steps(steps_axis, fig2_snr, n_messages)
-    where2 = f"pb = {fig2_pb:g}" if base.channel in BINARY_CHANNELS else f"SNR = {fig2_snr:g} dB"
-    if base.channel == "rayleigh":
+    where2 = f"pb = {fig2_pb:g}" if sends_bits(base) else f"SNR = {fig2_snr:g} dB"
+    if make_channel(base).fading is not None:
         where2 = f"average SNR = {fig2_snr:g} dB"
     # Off AWGN the rule goes to a second line, with why no converse is drawn.
     rule_text = f", {label}" if awgn else f"\n{label}; no converse drawn (effcomm.limits bounds AWGN)"
@@ -1082,6 +1080,6 @@ def make_curves(
 
 def _where(config: GuideScoutConfig) -> str:
     """A point's place on Fig. 1's axis, for the progress bar: ``-3 dB`` or ``pb 0.05``."""
-    if config.channel in BINARY_CHANNELS:
+    if sends_bits(config):
         return f"pb {config.pb:g}"
     return f"{config.snr_db:g} dB"

@@ -28,11 +28,11 @@ import torch
 from torch import nn
 
 from effcomm.channel import (
-    CHANNEL_NAMES,
     AWGNChannel,
     Channel,
     RayleighChannel,
     Realisation,
+    channel_class,
     make_channel,
     project_unit_disk,
 )
@@ -52,31 +52,32 @@ def project_disk(m: torch.Tensor) -> torch.Tensor:
 
 def channel_spec(channel: Channel) -> dict[str, Any]:
     """What a learned policy stores of its channel: the parameters that fix its networks' inputs and its
-    channel layer (``name``; ``fading`` and ``csi`` for Rayleigh; ``bits`` and ``pb`` for a binary channel).
+    channel layer: ``name`` and the channel's :attr:`~effcomm.channel.Channel.parameters` (``fading`` and
+    ``csi`` for Rayleigh; ``bits`` and ``pb`` for a binary channel; none for AWGN), as plain values.
     The SNR is not part of it: the environment scales the noise it exposes.
 
     :param channel: the environment's channel.
     """
-    if isinstance(channel, RayleighChannel):
-        return {"name": "rayleigh", "fading": channel.fading, "csi": bool(channel.csi)}
-    if channel.bits:
-        return {"name": channel.name, "bits": int(channel.bits), "pb": float(channel.pb)}  # type: ignore[attr-defined]
-    return {"name": "awgn"}
+    return {"name": channel.name, **{key: _plain(getattr(channel, key)) for key in channel.parameters}}
+
+
+def _plain(value: Any) -> Any:
+    """A parameter as a plain Python value (a numpy scalar's ``item()``), as a checkpoint stores it."""
+    item = getattr(value, "item", None)
+    return item() if callable(item) else value
 
 
 def channel_from_spec(spec: dict[str, Any] | None) -> Channel:
     """The channel a :func:`channel_spec` describes (None: AWGN, what a policy stored before channels were
     named). :raises ValueError: one line, for an unknown name or a bad parameter."""
-    from effcomm.envs.config import CHANNEL_PARAMETERS, GuideScoutConfig
+    from effcomm.envs.config import GuideScoutConfig
 
     if spec is None:
         return AWGNChannel()
     if not isinstance(spec, dict) or "name" not in spec:
         raise ValueError(f"a policy's channel must be a mapping with a name, got {spec!r}")
     name, rest = spec["name"], {k: v for k, v in spec.items() if k != "name"}
-    if name not in CHANNEL_PARAMETERS:
-        raise ValueError(f"unknown channel {name!r}; choose one of {', '.join(CHANNEL_NAMES)}")
-    extra = sorted(set(rest) - set(CHANNEL_PARAMETERS[name]))
+    extra = sorted(set(rest) - set(channel_class(name).parameters))
     if extra:
         raise ValueError(f"the {name} channel has no parameter(s) {', '.join(extra)}")
     # The config validates the parameters and make_channel builds the channel, at 0 dB: the SNR is the env's.
@@ -169,7 +170,7 @@ class ChannelLayer(nn.Module):
         hard = channel.apply(x.detach(), real, xp=torch)
         soft_x = torch.tanh(x / self.temperature)
         e = relaxed_mask(z, channel.pb, self.temperature)  # type: ignore[attr-defined]
-        soft = soft_x * (1.0 - 2.0 * e) if channel.name == "bsc" else soft_x * (1.0 - e)
+        soft = channel.soft_apply(soft_x, e)  # the BSC's x̃·(1 − 2ẽ), the BEC's x̃·(1 − ẽ), …
         return hard + (soft - soft.detach())
 
     def extra_repr(self) -> str:

@@ -270,7 +270,7 @@ def _argv(out: Path, *extra: str) -> list[str]:
                 "--fig2-pb",
                 "0.1",
             ),
-            "--fig2-pb is for --channel bsc or bec, not awgn",
+            "--fig2-pb is for --channel bsc or bec",  # the registry's channels that send bits
         ),
         (("--channel", "bsc", "--pb-values", "0.1", "0.1"), "names a value twice"),
         (("--channel", "bsc", "--pb-values", "1.5"), "must be within [0, 1]"),

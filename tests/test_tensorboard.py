@@ -108,6 +108,19 @@ def test_eval_images_refuse_bad_sizes() -> None:
         EvalImages(config_for_env_id(ENV_ID), seed=0, episodes=0)
 
 
+def test_eval_images_refuse_a_binary_channel_in_one_line() -> None:
+    """The pictures draw complex symbols; a binary channel's messages are signs: a one-line refusal."""
+    from dataclasses import replace
+
+    config = replace(config_for_env_id(ENV_ID), channel="bsc", bits=4, pb=0.1)
+    pictures = EvalImages(config, seed=3, episodes=4)
+    refusal = r"^EvalImages draws complex symbols: the bsc \(4 bits.*4 signs a step$"
+    with pytest.raises(ValueError, match=refusal):
+        pictures.constellation(None)
+    with pytest.raises(ValueError, match="EvalImages draws complex symbols"):
+        pictures.rollout(None)
+
+
 def test_the_warm_start_logs_its_updates_evaluations_and_pictures(tmp_path: Path) -> None:
     """The default recipe's first phase: every update's return, batch, step size and gradient norm under
     train/, and at each evaluation P_fail with its interval (as warm_start_evaluations.csv) and the two

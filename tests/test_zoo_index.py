@@ -12,7 +12,7 @@ import yaml
 from agents.loading import load_rmaddpg
 from agents.recurrentppo.loading import load_recurrentppo
 from agents.zoo_report import channel_mismatch, stored_channel
-from effcomm.curves import BINARY_CHANNELS, ZooRow, read_zoo_index, zoo_channel_fields
+from effcomm.curves import ZooRow, read_zoo_index, sends_bits, zoo_channel_fields
 from effcomm.policies import make_policy
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,7 +20,7 @@ ROWS = list(csv.DictReader((ROOT / "runs" / "zoo" / "index.csv").open()))
 
 
 def _binary(row: dict[str, str]) -> bool:
-    return zoo_channel_fields(row["channel"])["channel"] in BINARY_CHANNELS
+    return sends_bits(zoo_channel_fields(row["channel"])["channel"])
 
 
 def _point(row: dict[str, str]) -> tuple[float, int]:

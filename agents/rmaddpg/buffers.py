@@ -120,8 +120,9 @@ class RecurrentReplayBuffer(BaseBuffer):
         self.n_memories = 2 + int(n_critics)
         self.optimize_memory_usage = False
         keys = observation_space.spaces
-        #: The observation's realisation entry: ``noise``, or a binary channel's ``flips`` / ``erasures``.
-        self.key = next((k for k in ("noise", "flips", "erasures") if k in keys), "noise")
+        #: The observation's realisation entry (the channel's ``realisation_key``: ``noise``, or a binary
+        #: channel's ``flips`` / ``erasures``): the one entry that is not an agent's, the gain or the SNR.
+        self.key = next((k for k in keys if k not in ("guide", "scout", "h", "snr_db")), "noise")
         obs_dims = {key: int(observation_space[key].shape[0]) for key in ("guide", "scout", self.key)}  # type: ignore[index]
         obs_dims["noise"] = obs_dims[self.key]
         action_dim = int(action_space.shape[0])

@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Literal
 
 from effcomm.channel import (
     BITS_MAX,
-    CHANNEL_NAMES,
+    CHANNELS,
     FADING_KINDS,
+    PARAMETER_FIELDS,
     ChannelName,
     Fading,
+    channel_class,
+    channel_names,
     noise_variance,
     validate_probability,
     validate_snr_db,
@@ -19,19 +23,28 @@ from effcomm.channel import (
 
 RewardDistance = Literal["after", "before"]
 
-#: Each channel's own parameters with their defaults (:mod:`effcomm.channel`): a config whose channel does
-#: not use a parameter keeps it at its default, and :meth:`GuideScoutConfig.to_dict` leaves out what the
-#: channel does not use (so an AWGN config's dictionary is what it always was).
-CHANNEL_PARAMETERS: dict[str, tuple[str, ...]] = {
-    "awgn": (),
-    "rayleigh": ("fading", "csi"),
-    "bsc": ("bits", "pb"),
-    "bec": ("bits", "pb"),
-}
+
+class _ChannelParameters(Mapping[str, tuple[str, ...]]):
+    """name → :attr:`~effcomm.channel.Channel.parameters` of every registered channel, read from the
+    registry at each look-up."""
+
+    def __getitem__(self, name: str) -> tuple[str, ...]:
+        return channel_class(name).parameters
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(channel_names())
+
+    def __len__(self) -> int:
+        return len(CHANNELS)
+
+
+#: Each registered channel's own parameters (:attr:`effcomm.channel.Channel.parameters`), a read-only view of
+#: the registry :data:`effcomm.channel.CHANNELS` (a channel registered later is in it too): a config whose
+#: channel does not use a parameter keeps it at its default, and :meth:`GuideScoutConfig.to_dict` leaves
+#: out what the channel does not use (so an AWGN config's dictionary is what it always was).
+CHANNEL_PARAMETERS: Mapping[str, tuple[str, ...]] = _ChannelParameters()
 #: The config fields that name the channel and its parameters (left out of an AWGN config's dictionary).
-CHANNEL_FIELDS = ("channel", "fading", "csi", "bits", "pb")
-#: The channels without an SNR (they send bits): ``snr_db`` is not used, no range, no SNR observed.
-_BINARY = ("bsc", "bec")
+CHANNEL_FIELDS = ("channel", *PARAMETER_FIELDS)
 
 
 @dataclass(frozen=True)
@@ -59,13 +72,15 @@ class GuideScoutConfig:
     :param observe_snr: both agents observe the episode's SNR (a system parameter both ends may know; the
         scout still never sees g or z): the Gymnasium faces add ``obs["snr_db"]``, and with a range the
         batched game's observations carry each row's SNR (``GuideObservation.snr_db``).
-    :param channel: the channel (:mod:`effcomm.channel`, docs/channels.md): ``"awgn"`` (the paper's,
-        the default) or ``"rayleigh"`` (flat Rayleigh fading; ``snr_db`` is then the average SNR).
+    :param channel: the channel, one of :func:`~effcomm.channel.channel_names` (:mod:`effcomm.channel`,
+        docs/channels.md): ``"awgn"`` (the paper's, the default), ``"rayleigh"`` (flat Rayleigh fading;
+        ``snr_db`` is then the average SNR), ``"bsc"`` or ``"bec"`` (binary channels, no SNR), or a
+        channel registered with :func:`~effcomm.channel.register_channel`.
     :param fading: Rayleigh only: ``"fast"`` (a new gain every step) or ``"block"`` (one per episode).
     :param csi: Rayleigh only: the scout observes the gain h (receiver CSI); ``False``: it does not.
-    :param bits: ``"bsc"`` / ``"bec"`` only: binary channel uses a step (the guide sends the signs of
-        ``bits`` reals), 1 … 64.
-    :param pb: ``"bsc"`` / ``"bec"`` only: the crossover (BSC) or erasure (BEC) probability, within [0, 1].
+    :param bits: the binary channels only (``"bsc"``, ``"bec"``): channel uses a step (the guide sends the
+        signs of ``bits`` reals), 1 … 64.
+    :param pb: the binary channels only: the crossover (BSC) or erasure (BEC) probability, within [0, 1].
     """
 
     height: int = field(default=512, metadata={"help": "world height H (grid 0..H)"})
@@ -91,7 +106,11 @@ class GuideScoutConfig:
     )
     channel: ChannelName = field(
         default="awgn",
-        metadata={"help": "the channel: awgn (the paper's), rayleigh (flat fading), bsc or bec (bits)"},
+        metadata={
+            "help": "the channel: awgn (the paper's), rayleigh (flat fading), bsc or bec (bits), or another "
+            "registered one",
+            "choices": channel_names,
+        },
     )
     fading: Fading = field(
         default="fast", metadata={"help": "rayleigh: a new gain every step (fast) or one per episode (block)"}
@@ -121,8 +140,8 @@ class GuideScoutConfig:
     def _check_channel(self) -> None:
         """The channel's name and parameters, each validated (one-line ``ValueError``); a parameter the
         channel does not use must stay at its default (so a flag given for another channel is refused)."""
-        if self.channel not in CHANNEL_NAMES:
-            raise ValueError(f"channel must be one of {', '.join(CHANNEL_NAMES)}, got {self.channel!r}")
+        if not isinstance(self.channel, str) or self.channel not in CHANNELS:
+            raise ValueError(f"channel must be one of {', '.join(channel_names())}, got {self.channel!r}")
         if self.fading not in FADING_KINDS:
             raise ValueError(f"fading must be one of {', '.join(FADING_KINDS)}, got {self.fading!r}")
         if not isinstance(self.csi, bool):
@@ -130,12 +149,12 @@ class GuideScoutConfig:
         if isinstance(self.bits, bool) or not isinstance(self.bits, int) or not 1 <= self.bits <= BITS_MAX:
             raise ValueError(f"bits must be an integer within [1, {BITS_MAX}], got {self.bits!r}")
         object.__setattr__(self, "pb", validate_probability(self.pb))
-        used = CHANNEL_PARAMETERS[self.channel]
+        kind = CHANNELS[self.channel]
         defaults = {f.name: f.default for f in fields(self)}
         for name in CHANNEL_FIELDS[1:]:
-            if name not in used and getattr(self, name) != defaults[name]:
+            if name not in kind.parameters and getattr(self, name) != defaults[name]:
                 raise ValueError(f"{name} is a parameter of another channel, not of channel={self.channel}")
-        if self.channel in _BINARY:
+        if kind.sends_bits:
             # snr_db is left as it is and not used (an env id's SNR does not stand in the way).
             given = (("snr_db_range", self.snr_db_range is not None), ("observe_snr", self.observe_snr))
             for name, set_ in given:

@@ -69,7 +69,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from effcomm.channel import make_channel
+from effcomm.channel import CHANNELS, channel_class, make_channel
 from effcomm.envs.config import GuideScoutConfig
 from effcomm.envs.game import GuideObservation, ScoutObservation, linf
 from effcomm.heuristics.halves import Halves
@@ -79,6 +79,9 @@ from effcomm.policies import register_policy
 _AT_LIMIT = 1.0 - 1e-9
 #: Axis code of a channel use that carries no bit (a frame with no bits left: both axes known).
 _NO_AXIS = 2
+#: The channels' errors HC (Bits) decodes (:attr:`effcomm.channel.Channel.bit_errors`): symmetric flips
+#: (majority of the copies) and erasures (any unerased copy).
+_BIT_ERRORS = ("flip", "erasure")
 
 
 @dataclass(frozen=True)
@@ -114,24 +117,46 @@ class BitRules:
     def copies(self, channel: str, pb: float, error: float) -> int:
         """The smallest number of copies whose decoding error is at most ``error`` (item 2).
 
-        :param channel: ``"bsc"`` (majority of an odd number of copies) or ``"bec"`` (all erased).
+        :param channel: a channel with flips, e.g. ``"bsc"`` (majority of an odd number of copies), or
+            with erasures, e.g. ``"bec"`` (all erased) (:func:`bit_errors`).
         :param pb: the crossover or erasure probability. :param error: the target error.
         """
         if pb <= 0.0:
             return 1
         r = 1
         while r < self.max_copies and copy_error(channel, pb, r) > error:
-            r += 2 if channel == "bsc" else 1
+            r += 2 if bit_errors(channel) == "flip" else 1
         return min(r, self.max_copies)
+
+
+def bit_errors(channel: str) -> str:
+    """A channel's errors as HC (Bits) decodes them (:attr:`~effcomm.channel.Channel.bit_errors`): ``"flip"``
+    (the BSC) or ``"erasure"`` (the BEC).
+
+    :param channel: a registered channel's name.
+    :raises ValueError: one line, for a channel HC (Bits) has no receiver for.
+    """
+    kind = channel_class(channel).bit_errors
+    if kind not in _BIT_ERRORS:
+        raise ValueError(
+            f"hc-bits sends bits: it runs on the {' and '.join(bit_channels())} channels only; got {channel}"
+        )
+    return kind
+
+
+def bit_channels() -> list[str]:
+    """The registered channels HC (Bits) runs on: those whose errors are flips or erasures."""
+    return [name for name, kind in CHANNELS.items() if kind.sends_bits and kind.bit_errors in _BIT_ERRORS]
 
 
 def copy_error(channel: str, pb: float, r: int) -> float:
     """P(a bit sent ``r`` times is decoded wrong): on the BSC, more than r/2 copies flipped (a tie, for
     even r, counted half); on the BEC, all r erased (the bit stays unknown).
 
-    :param channel: ``"bsc"`` or ``"bec"``. :param pb: flip or erasure probability. :param r: copies.
+    :param channel: a channel with flips (``"bsc"``) or erasures (``"bec"``), :func:`bit_errors`.
+    :param pb: flip or erasure probability. :param r: copies.
     """
-    if channel == "bec":
+    if bit_errors(channel) == "erasure":
         return float(pb**r)
     total = 0.0
     for j in range(r + 1):
@@ -264,11 +289,13 @@ class FrameRecord:
 def _record(config: GuideScoutConfig, n: int, rules: BitRules, scheme: str) -> FrameRecord:
     """Check the channel (item 6) and build a half's :class:`FrameRecord`."""
     channel = make_channel(config)
-    if channel.name not in ("bsc", "bec"):
+    if not channel.sends_bits or channel.bit_errors not in _BIT_ERRORS:
         raise ValueError(
-            f"{scheme} sends bits: it runs on the bsc and bec channels only; got {channel.describe()}"
+            f"{scheme} sends bits: it runs on the {' and '.join(bit_channels())} channels only; "
+            f"got {channel.describe()}"
         )
-    top = 0.5 if channel.name == "bsc" else 1.0
+    flips = channel.bit_errors == "flip"
+    top = 0.5 if flips else 1.0
     if not config.pb < top:
         raise ValueError(
             f"{scheme} needs pb < {top:g} on the {channel.name} (nothing gets through); got {config.pb:g}"
@@ -282,14 +309,14 @@ def _record(config: GuideScoutConfig, n: int, rules: BitRules, scheme: str) -> F
     n_far = sum(int(far[i]) for b in bits for i in range(int(b)))
     n_near = int(bits.sum()) - n_far
     budget = rules.pass_fraction * config.steps_max * config.bits
-    less = 2 if channel.name == "bsc" else 1
+    less = 2 if flips else 1
     while n_far * r_far + n_near * r_near > budget and max(r_far, r_near) > 1:
         if r_near >= r_far:
             r_near = max(r_near - less, 1)
         else:
             r_far = max(r_far - less, 1)
     schedule = Schedule(n_max, far, r_far, r_near)
-    return FrameRecord(config, n, schedule, restart=channel.name == "bsc", box_switch=rules.box_switch)
+    return FrameRecord(config, n, schedule, restart=flips, box_switch=rules.box_switch)
 
 
 class _BitHalf:

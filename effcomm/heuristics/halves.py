@@ -48,7 +48,7 @@ def require_pilot_channel(config: GuideScoutConfig, scheme: str) -> None:
     :param config: the game. :param scheme: the scheme (for the message).
     """
     channel = make_channel(config)
-    if not (channel.name == "rayleigh" and channel.fading == "block" and not channel.csi):
+    if not (channel.coherent and channel.fading == "block" and not channel.csi):
         raise ValueError(
             f"{scheme}: a pilot estimates one gain per episode: it needs block rayleigh fading without "
             f"CSI; got {channel.describe()}"
