@@ -9,7 +9,8 @@ the random draw of that step:
 * :class:`RayleighChannel`: ``m̂ = h·P(m) + z`` with ``h ~ CN(0, 1)`` (E|h|² = 1, so the SNR is the
   average SNR), drawn every step (``fading="fast"``) or once per episode (``fading="block"``); the
   realisation is ``(h, z)``. With ``csi=True`` the scout (the receiver) observes h, else it does not.
-* :class:`BinarySymmetricChannel` and :class:`BinaryErasureChannel` (Sionna's names): ``bits`` binary
+* :class:`BinarySymmetricChannel` and :class:`BinaryErasureChannel` (Sionna's names), and
+  :class:`ZChannel` (``"zc"``: only a +1 is flipped, to −1, with probability ``pb``): ``bits`` binary
   channel uses a step. The guide's message is ``bits`` real numbers whose signs ``x ∈ {−1, +1}`` are sent
   (there is no power constraint: every use carries one unit-energy bit); the BSC flips each with
   probability ``pb`` (m̂ = ±x), the BEC erases each with probability ``pb`` (m̂ = x or 0). The realisation
@@ -660,6 +661,37 @@ class BinaryErasureChannel(_Binary):
     def soft_apply(self, soft_x: Any, e: Any) -> Any:
         """``x̃·(1 − ẽ)``: the relaxed erasure."""
         return soft_x * (1.0 - e)
+
+
+@register_channel
+@dataclass(frozen=True)
+class ZChannel(_Binary):
+    """The Z channel (bipolar): each of the ``bits`` uses whose sign is +1 is flipped to −1 with
+    probability ``pb``, a −1 is never flipped: ``m̂ = x − f·(1 + x)``. The realisation is the flip mask
+    ``f`` of every use (each with probability ``pb``); it acts on the +1 uses only. HC (Bits) has no
+    receiver for it (its errors are neither symmetric flips nor erasures: ``bit_errors`` None).
+
+    :param bits: channel uses a step. :param pb: the probability that a +1 is received as −1.
+    """
+
+    name: ClassVar[str] = "zc"
+    axis_label: ClassVar[str] = "flip probability pb (+1 → −1)"
+
+    @property
+    def realisation_key(self) -> str:
+        return "flips"
+
+    def apply(self, m: Any, realisation: Realisation | Any, xp: Any = np) -> Any:
+        """``m̂ = x − f·(1 + x)``: the signs, the flipped +1 received as −1 (numpy or torch ``(n, bits)``)."""
+        f = realisation.mask if isinstance(realisation, Realisation) else realisation
+        x = self.signs(m, xp)
+        if xp is np:
+            return np.where(f, -1.0, x)
+        return x - f.to(x.dtype) * (1.0 + x)
+
+    def soft_apply(self, soft_x: Any, e: Any) -> Any:
+        """``x̃ − ẽ·(1 + x̃)``: the relaxed flip of a +1."""
+        return soft_x - e * (1.0 + soft_x)
 
 
 def validate_probability(pb: Any) -> float:
