@@ -15,3 +15,25 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
+
+
+@pytest.fixture
+def relax_both():
+    """A function ``(channel, mask) -> {relaxation: (m̂, ∂Σm̂/∂m)}`` for ``ste`` and ``gumbel``: a binary
+    channel layer's forward value and gradient on 64 rows of the ``bits`` messages −0.9 … 0.9."""
+    import torch
+
+    from effcomm.torch_channel import ChannelLayer
+
+    def run(channel, mask):
+        m = torch.linspace(-0.9, 0.9, channel.bits).repeat(mask.shape[0], 1)
+        out = {}
+        for relaxation in ("ste", "gumbel"):
+            x = m.clone().requires_grad_(True)
+            y = ChannelLayer(channel=channel, relaxation=relaxation)(x, mask)
+            y.sum().backward()
+            assert x.grad is not None
+            out[relaxation] = (y.detach(), x.grad)
+        return out
+
+    return run

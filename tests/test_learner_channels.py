@@ -163,17 +163,10 @@ def test_the_policys_mhat_is_the_games(case: str) -> None:
     assert checked == 3 * config.steps_max
 
 
-def test_relaxations_differ_in_the_gradient_only() -> None:
+def test_relaxations_differ_in_the_gradient_only(relax_both: Any) -> None:
     channel = make_channel(config_of("bsc-ste"))
-    m = torch.linspace(-0.9, 0.9, 8).repeat(64, 1)
     flips = (torch.rand((64, 8), generator=torch.Generator().manual_seed(1)) < 0.3).float()
-    out = {}
-    for relaxation in ("ste", "gumbel"):
-        x = m.clone().requires_grad_(True)
-        y = ChannelLayer(channel=channel, relaxation=relaxation)(x, flips)
-        y.sum().backward()
-        assert x.grad is not None
-        out[relaxation] = (y.detach(), x.grad)
+    out = relax_both(channel, flips)
     assert torch.equal(out["ste"][0], out["gumbel"][0])
     assert torch.equal(out["ste"][1], 1.0 - 2.0 * flips)  # STE: the identity's gradient through the sign
     grad = out["gumbel"][1]

@@ -17,7 +17,7 @@ from effcomm.envs import GuideScoutConfig, GuideScoutGame
 from effcomm.envs.streams import BLOCK
 from effcomm.envs.vec_env import GuideScoutVecEnv
 from effcomm.evaluation import failure_probability
-from effcomm.torch_channel import ChannelLayer, channel_from_spec, channel_spec
+from effcomm.torch_channel import channel_from_spec, channel_spec
 
 WORLD: dict[str, Any] = {"height": 32, "width": 32, "k": 4.0, "steps_max": 20}
 Z = 5.0  # tolerance in binomial standard deviations of the sample
@@ -63,17 +63,10 @@ def test_only_a_plus_one_flips_at_rate_pb() -> None:
     np.testing.assert_array_equal(mt.grad.numpy(), 1.0 - mask)
 
 
-def test_the_gumbel_relaxation_keeps_the_bits_and_changes_the_gradient() -> None:
+def test_the_gumbel_relaxation_keeps_the_bits_and_changes_the_gradient(relax_both: Any) -> None:
     channel = make_channel(GuideScoutConfig(channel="zc", bits=8, pb=0.2))
-    m = torch.linspace(-0.9, 0.9, 8).repeat(64, 1)
     flips = (torch.rand((64, 8), generator=torch.Generator().manual_seed(1)) < 0.2).float()
-    out = {}
-    for relaxation in ("ste", "gumbel"):
-        x = m.clone().requires_grad_(True)
-        y = ChannelLayer(channel=channel, relaxation=relaxation)(x, flips)
-        y.sum().backward()
-        assert x.grad is not None
-        out[relaxation] = (y.detach(), x.grad)
+    out = relax_both(channel, flips)
     assert torch.equal(out["ste"][0], out["gumbel"][0])
     assert not torch.equal(out["ste"][1], out["gumbel"][1])
 
