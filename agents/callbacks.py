@@ -50,7 +50,7 @@ def append_csv_row(path: Path, row: dict[str, Any]) -> None:
         writer.writerow(row)
 
 
-def set_aside_rows_after(path: Path, timesteps: int) -> int:
+def set_aside_rows_after(path: Path, timesteps: int, column: str = "timesteps") -> int:
     """Move the rows of the evaluations CSV at ``path`` made after ``timesteps`` to
     ``<stem>_abandoned.csv`` beside it (appended; both files written atomically); return how many moved.
 
@@ -58,13 +58,14 @@ def set_aside_rows_after(path: Path, timesteps: int) -> int:
     abandoned continuation are kept, apart, so ``evaluations.csv`` is one trajectory.
 
     :param path: the ``evaluations.csv``. :param timesteps: the resumed checkpoint's ``num_timesteps``.
+    :param column: the column counting progress (``warm_updates`` in ``warm_start_evaluations.csv``).
     """
     if not path.exists():
         return 0
     with path.open(newline="") as handle:
         reader = csv.DictReader(handle)
         fields, rows = list(reader.fieldnames or []), list(reader)
-    later = [row for row in rows if int(row["timesteps"]) > timesteps]
+    later = [row for row in rows if int(row[column]) > timesteps]
     if not later:
         return 0
     aside = path.with_name(f"{path.stem}_abandoned.csv")
@@ -79,7 +80,7 @@ def set_aside_rows_after(path: Path, timesteps: int) -> int:
         return out.getvalue()
 
     atomic_write_text(aside, previous + text(not previous, later))
-    atomic_write_text(path, text(True, [row for row in rows if int(row["timesteps"]) <= timesteps]))
+    atomic_write_text(path, text(True, [row for row in rows if int(row[column]) <= timesteps]))
     return len(later)
 
 

@@ -8,7 +8,8 @@ The run itself is :class:`agents.frontend.Trainer`'s; this module is R-MADDPG's 
   budget and how it was spent (``budget``), command line, commit, hardware, versions;
 * ``tb_warm_start/`` — the warm start's TensorBoard events, one point per update: ``train/return`` (the
   batch's mean return), ``train/batch_p_fail``, ``train/batch_size``, ``train/learning_rate``,
-  ``train/grad_norm`` (before clipping), ``train/episode_steps`` (unrolled steps charged so far), and at
+  ``train/grad_norm`` (before clipping), ``train/skipped_updates`` (the spike guard's, ``skip_spikes``),
+  ``train/episode_steps`` (unrolled steps charged so far), and at
   each of its evaluations ``eval/p_fail`` with ``eval/p_fail_ci_low`` / ``eval/p_fail_ci_high``, the other
   ``eval/…`` scalars and the ``eval/constellation`` and ``eval/rollout`` pictures;
   ``warm_start_evaluations.csv`` — the same evaluations as a table;
@@ -103,6 +104,10 @@ __all__ = [
 WARM_START_SEED_OFFSET = 4_000_000
 # An interrupted warm start leaves its resumable state here, in the run folder (`--resume` continues it).
 WARM_START_CHECKPOINT = "warm_start_checkpoint.pt"
+#: With ``warm_start_keep: best``, the best-evaluated actors so far (removed once the run has kept them).
+WARM_START_BEST = "warm_start_best.pt"
+#: What a warm start leaves in the model (the ``warm_start_keep`` hyperparameter).
+WARM_START_KEEP = ("final", "best")
 #: The warm start's TensorBoard folder in the run folder (SB3's own run is ``tb_1``).
 WARM_START_TB = "tb_warm_start"
 #: Seed offset of SHAC's own episode generator (and of its value net's initialisation).
@@ -141,6 +146,7 @@ RUN_KEYS = {
     "final_eval_episodes",
     "warm_start",
     "warm_start_eval_every",
+    "warm_start_keep",
 }
 #: Keys of the SHAC phase (``shac`` holds :class:`~agents.rmaddpg.shac.ShacOptions` fields), read by
 #: ``effcomm train`` only: RL Zoo's route does not run SHAC, so they are not :data:`RUN_KEYS`.
@@ -199,6 +205,13 @@ def validate_run(params: dict[str, Any]) -> None:
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise ValueError(f"{key} must be an integer >= 0, got {value!r}")
     learning_rate_schedule(params.get("learning_rate"))
+    keep = params.get("warm_start_keep") or "final"  # absent: the last update's actors
+    if keep not in WARM_START_KEEP:
+        raise ValueError(f"warm_start_keep must be one of {', '.join(WARM_START_KEEP)}, got {keep!r}")
+    if keep == "best" and not params.get("warm_start_eval_every"):
+        raise ValueError(
+            "warm_start_keep: best needs warm_start_eval_every > 0 (the evaluations it chooses from)"
+        )
     warm_start_options(params)
     shac_options(params)
 
@@ -489,6 +502,7 @@ class RMADDPGTrainer(Trainer):
             int(params["warm_start_eval_every"]),
             run_dir,
             max_updates=self.warm_updates,
+            keep=str(params.get("warm_start_keep") or "final"),
         )
 
     def counts(self) -> dict[str, Any]:
@@ -540,24 +554,45 @@ def run_warm_start(
     eval_every: int,
     run_dir: Path,
     max_updates: int | None = None,
+    keep: str = "final",
 ) -> dict:
     """Warm-start the actors (:mod:`agents.rmaddpg.warmstart`), evaluating them every ``eval_every`` updates
     and at the end on the in-training evaluation set (stream ``seed + EVAL_STREAM_OFFSET``), one row each in
     ``warm_start_evaluations.csv``, and monitoring every update in TensorBoard (``tb_warm_start/``, one
     step per update: ``train/…`` and, at the evaluations, ``eval/…`` with the pictures).
 
+    With ``keep="best"`` (early stopping) the model ends with the actors of the best of those evaluations
+    (lowest P_fail, then lowest median final distance, then the earliest), kept in ``warm_start_best.pt``
+    while the run goes on; the record's ``kept`` says which. The choice is made on the in-training
+    evaluation set only, never on the final evaluation's held-out episodes nor on the figures' seed 0.
+    A resumed warm start sets aside the rows made after its checkpoint (``…_abandoned.csv``), which it
+    plays again, to the same rows, and first evaluates its checkpoint's update if a stop came between
+    that checkpoint and its evaluation.
+
     :param model: the new model. :param config: the game. :param options: the warm start's options.
     :param args: the run's options. :param n_eval: evaluation episodes. :param eval_every: updates between
         evaluations (0: only at the end). :param run_dir: the run folder.
     :param max_updates: the budget's updates (None: all).
+    :param keep: ``"final"`` (the last update's actors) or ``"best"`` (:data:`WARM_START_KEEP`).
     """
     from stable_baselines3.common.logger import configure
 
-    from agents.callbacks import EvalImages, append_csv_row, record_evaluation, record_pictures
+    from agents.callbacks import (
+        EvalImages,
+        append_csv_row,
+        record_evaluation,
+        record_pictures,
+        set_aside_rows_after,
+    )
     from agents.loading import RMADDPGBatchedPolicy
-    from agents.rmaddpg.warmstart import warm_start
+    from agents.rmaddpg.warmstart import load_checkpoint, warm_start
 
     csv_path = run_dir / "warm_start_evaluations.csv"
+    checkpoint = Path(args.resume) if args.resume else run_dir / WARM_START_CHECKPOINT
+    resumed = load_checkpoint(checkpoint) if checkpoint.is_file() else None
+    if resumed is not None:
+        set_aside_rows_after(csv_path, int(resumed["update"]), column="warm_updates")
+    best = BestActors(run_dir / WARM_START_BEST) if keep == "best" else None
     total = options.total_updates if max_updates is None else min(max_updates, options.total_updates)
     steps_max = int(config.steps_max)
     logger = configure(str(run_dir / WARM_START_TB), ["tensorboard"])
@@ -574,6 +609,8 @@ def run_warm_start(
             batch_return=summary.get("return"),
         )
         append_csv_row(csv_path, row)
+        if best is not None:
+            best.consider(row, model.policy)
         record_evaluation(logger, row)
         if draws_pictures(config):
             record_pictures(
@@ -595,6 +632,7 @@ def run_warm_start(
         logger.record("train/batch_size", summary["batch_size"])
         logger.record("train/learning_rate", summary["learning_rate"])
         logger.record("train/grad_norm", summary["grad_norm"])
+        logger.record("train/skipped_updates", summary["skipped"])
         logger.record("train/episode_steps", options.episode_steps(update, steps_max))
         logger.record("train/n_updates", update)
         if not (eval_every and update % eval_every == 0 and update < total) and update < total:
@@ -607,6 +645,13 @@ def run_warm_start(
             evaluate(update, summary)
 
     try:
+        if resumed is not None and eval_every and int(resumed["update"]) % eval_every == 0:
+            # a run stopped between its checkpoint and that update's evaluation: evaluate it now
+            update = int(resumed["update"])
+            if update not in evaluated_updates(csv_path):
+                model.policy.guide_net.load_state_dict(resumed["guide"])
+                model.policy.scout_net.load_state_dict(resumed["scout"])
+                evaluate(update, {"seconds": resumed["seconds"], "return": resumed.get("return")})
         summary = warm_start(
             model.policy,
             config,
@@ -614,7 +659,7 @@ def run_warm_start(
             seed=args.seed + WARM_START_SEED_OFFSET,
             log=log,
             log_every=eval_every or 50,
-            checkpoint=Path(args.resume) if args.resume else run_dir / WARM_START_CHECKPOINT,
+            checkpoint=checkpoint,
             max_updates=max_updates,
             on_update=monitor,
         )
@@ -623,7 +668,78 @@ def run_warm_start(
         images.close()
         logger.close()
     summary.update(eval_episodes=n_eval, eval_p_fail=row["p_fail"])
+    if best is not None:
+        summary["kept"] = best.restore(model.policy)
+        if args.verbose >= 1:
+            print(f"warm start: keeping the actors of update {summary['kept']['warm_updates']}", flush=True)
     return summary
+
+
+class BestActors:
+    """The best-evaluated actors of a warm start so far (``warm_start_keep: best``), on disk so that a
+    resumed run keeps choosing among all its evaluations. :param path: the file (written atomically)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.row: dict[str, Any] | None = None
+        if path.is_file():
+            self.row = torch_load(path)["row"]
+
+    @staticmethod
+    def rank(row: dict[str, Any]) -> tuple[float, float, int]:
+        """Lower is better: P_fail, then the median final distance, then the earlier update."""
+        return (float(row["p_fail"]), float(row["median_final_distance"]), int(row["warm_updates"]))
+
+    def consider(self, row: dict[str, Any], policy: Any) -> None:
+        """Keep ``policy``'s actors if ``row`` (their evaluation) is the best so far."""
+        import io
+
+        import torch
+
+        from effcomm.io import atomic_write_bytes
+
+        if self.row is not None and self.rank(self.row) <= self.rank(row):
+            return
+        buffer = io.BytesIO()
+        torch.save(
+            {"row": row, "guide": policy.guide_net.state_dict(), "scout": policy.scout_net.state_dict()},
+            buffer,
+        )
+        atomic_write_bytes(self.path, buffer.getvalue())
+        self.row = row
+
+    def restore(self, policy: Any) -> dict[str, Any]:
+        """Load the kept actors into ``policy`` (online and target nets), remove the file, and say which
+        evaluation they had (``warm_updates``, ``p_fail`` and its interval)."""
+        assert self.row is not None, "no evaluation was made"
+        state = torch_load(self.path)
+        for net, target, key in (
+            (policy.guide_net, policy.guide_target, "guide"),
+            (policy.scout_net, policy.scout_target, "scout"),
+        ):
+            net.load_state_dict(state[key])
+            target.load_state_dict(state[key])
+        self.path.unlink()
+        keys = ("warm_updates", "p_fail", "ci95_low", "ci95_high", "episodes")
+        return {k: self.row[k] for k in keys} | {"selected_on": "the in-training evaluation set"}
+
+
+def evaluated_updates(path: Path) -> set[int]:
+    """The ``warm_updates`` of the rows of a ``warm_start_evaluations.csv`` (none if absent).
+    :param path: the CSV."""
+    import csv
+
+    if not path.exists():
+        return set()
+    with path.open(newline="") as handle:
+        return {int(row["warm_updates"]) for row in csv.DictReader(handle)}
+
+
+def torch_load(path: Path) -> dict[str, Any]:
+    """A small torch file of this module's own making (CPU tensors). :param path: the file."""
+    import torch
+
+    return torch.load(path, map_location="cpu", weights_only=True)
 
 
 def yaml_record(path: Path) -> dict[str, Any]:

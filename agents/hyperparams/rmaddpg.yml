@@ -40,6 +40,7 @@ default:
     stages:                   # then 4x the batch at a 10x smaller step: each batch holds some rare slow episodes
       - {updates: 1500, batch_size: 1024, learning_rate: 1.0e-4, final_learning_rate: 1.0e-5, max_grad_norm: 1.0}
   warm_start_eval_every: 250  # warm-start updates between evaluations (warm_start_evaluations.csv)
+  warm_start_keep: final      # final: the last update's actors; best: those of the best of those evaluations
 
 effcomm/GuideScout-v0: {}
 

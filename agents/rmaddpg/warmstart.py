@@ -60,9 +60,16 @@ class WarmStartOptions:
     :param max_grad_norm: gradient-norm clipping (back-propagation through 45 steps can spike).
     :param final_learning_rate: the step size decays linearly to this over the updates.
     :param stages: further stages run after this one, each a mapping of the fields above except
-        ``stages`` (for example a larger batch at a smaller step size once the failures are rare, so that
-        each batch holds some of the rare slow episodes). Each stage has its own linear decay; the warm
-        start's length is :attr:`total_updates`.
+        ``stages`` and ``skip_spikes`` (for example a larger batch at a smaller step size once the failures
+        are rare, so that each batch holds some of the rare slow episodes). Each stage has its own linear
+        decay; the warm start's length is :attr:`total_updates`.
+    :param skip_spikes: the spike guard of every stage (0: off, the default): an update whose gradient norm
+        before clipping exceeds ``skip_spikes`` times the median of the last :data:`SPIKE_WINDOW` updates'
+        norms (skipped ones included, so that a lasting rise is followed after half a window) is skipped —
+        its batch drawn, no optimizer step, Adam's moments untouched. Clipping alone still takes a full
+        clipped step in the spike's direction and inflates Adam's moments for hundreds of updates; on the
+        binary channels such spikes (10²–10⁷× the calm norm) preceded every collapse we measured. The guard
+        looks only once :data:`SPIKE_MIN_HISTORY` norms are known.
     """
 
     updates: int = 0
@@ -71,6 +78,7 @@ class WarmStartOptions:
     final_learning_rate: float = 1e-4
     max_grad_norm: float = 1.0
     stages: tuple[Any, ...] = ()
+    skip_spikes: float = 0.0
 
     def __post_init__(self) -> None:
         stages = []
@@ -97,6 +105,13 @@ class WarmStartOptions:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"warm start {name} must be > 0, got {value!r}")
+        spikes = self.skip_spikes
+        if (
+            isinstance(spikes, bool)
+            or not isinstance(spikes, int | float)
+            or not (spikes == 0 or (math.isfinite(spikes) and spikes > 1))
+        ):
+            raise ValueError(f"warm start skip_spikes must be 0 (off) or a factor > 1, got {spikes!r}")
         if not (
             math.isfinite(self.final_learning_rate) and 0 <= self.final_learning_rate <= self.learning_rate
         ):
@@ -149,6 +164,20 @@ class WarmStartOptions:
 
 
 STAGE_FIELDS = ("updates", "batch_size", "learning_rate", "final_learning_rate", "max_grad_norm")
+#: The spike guard's memory (``WarmStartOptions.skip_spikes``): the last updates' gradient norms.
+SPIKE_WINDOW = 50
+#: Norms the spike guard needs before it skips anything.
+SPIKE_MIN_HISTORY = 10
+
+
+def is_spike(norm: float, history: list[float], factor: float) -> bool:
+    """Whether an update of gradient norm ``norm`` is a spike to skip: ``factor > 0``, at least
+    :data:`SPIKE_MIN_HISTORY` earlier norms, and ``norm > factor x`` their median (a non-finite norm is
+    always one once the guard looks). :param norm: before clipping. :param history: the last
+    :data:`SPIKE_WINDOW` norms, oldest first. :param factor: ``WarmStartOptions.skip_spikes``."""
+    if factor <= 0 or len(history) < SPIKE_MIN_HISTORY:
+        return False
+    return not math.isfinite(norm) or norm > factor * float(np.median(history))
 
 
 def sample_snr_db(
@@ -420,12 +449,14 @@ def warm_start(
         with its stages and step sizes; None: all :attr:`WarmStartOptions.total_updates`.
     :param on_update: called as ``on_update(update, summary)`` after every update (monitoring).
     :return: a summary (updates, seconds, last batch's mean return and failure rate, its size, the step
-        size and the gradient norm before clipping).
+        size, the gradient norm before clipping and the updates the spike guard skipped).
     """
     generator = torch.Generator().manual_seed(int(seed))
     params = [*policy.guide_net.parameters(), *policy.scout_net.parameters()]
     optimizer = torch.optim.Adam(params, lr=options.learning_rate)
     first, elapsed = 0, 0.0
+    norms: list[float] = []  # the spike guard's window (kept in the checkpoint)
+    skipped = 0
     if checkpoint is not None and checkpoint.is_file():
         state = load_checkpoint(checkpoint)
         policy.guide_net.load_state_dict(state["guide"])
@@ -433,6 +464,7 @@ def warm_start(
         optimizer.load_state_dict(state["optimizer"])
         generator.set_state(state["generator"])
         first, elapsed = int(state["update"]), float(state["seconds"])
+        norms, skipped = [float(x) for x in state.get("norms", [])], int(state.get("skipped", 0))
     start = time.perf_counter() - elapsed
     policy.set_training_mode(True)
     summary: dict[str, Any] = {"updates": first, "resumed_at": first}
@@ -448,7 +480,13 @@ def warm_start(
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(params, stage.max_grad_norm)
-        optimizer.step()
+        spike = is_spike(float(grad_norm), norms, options.skip_spikes)
+        if spike:
+            skipped += 1
+        else:
+            optimizer.step()
+        if options.skip_spikes > 0:
+            norms = [*norms, float(grad_norm)][-SPIKE_WINDOW:]
         summary = {
             "updates": update + 1,
             "resumed_at": first,
@@ -457,13 +495,24 @@ def warm_start(
             "batch_size": stage.batch_size,
             "learning_rate": lr,
             "grad_norm": float(grad_norm),
+            "skipped": skipped,
             "seconds": round(time.perf_counter() - start, 1),
         }
         if on_update is not None:
             on_update(update + 1, summary)
         if (update + 1) % log_every == 0 or update + 1 == total:
             if checkpoint is not None and update + 1 < total:
-                save_checkpoint(checkpoint, policy, optimizer, generator, update + 1, summary["seconds"])
+                save_checkpoint(
+                    checkpoint,
+                    policy,
+                    optimizer,
+                    generator,
+                    update + 1,
+                    summary["seconds"],
+                    norms,
+                    skipped,
+                    summary["return"],
+                )
             if log is not None:
                 log(update + 1, summary)
     with torch.no_grad():
@@ -479,9 +528,18 @@ def warm_start(
 
 
 def save_checkpoint(
-    path: Path, policy: RMADDPGPolicy, optimizer: Any, generator: torch.Generator, update: int, seconds: float
+    path: Path,
+    policy: RMADDPGPolicy,
+    optimizer: Any,
+    generator: torch.Generator,
+    update: int,
+    seconds: float,
+    norms: list[float] | None = None,
+    skipped: int = 0,
+    last_return: float | None = None,
 ) -> None:
-    """Write the warm start's resumable state atomically (a crash never leaves a truncated file)."""
+    """Write the warm start's resumable state atomically (a crash never leaves a truncated file); ``norms``
+    and ``skipped`` are the spike guard's window and count, ``last_return`` the last batch's mean return."""
     import io
 
     from effcomm.io import atomic_write_bytes
@@ -495,6 +553,9 @@ def save_checkpoint(
             "generator": generator.get_state(),
             "update": update,
             "seconds": seconds,
+            "norms": list(norms or []),
+            "skipped": skipped,
+            "return": last_return,
         },
         buffer,
     )
