@@ -131,7 +131,10 @@ class EvalImages:
     ) -> None:
         if episodes < 1 or max_points < 1:
             raise ValueError(f"episodes and max_points must be >= 1, got {episodes}, {max_points}")
+        from effcomm.channel import make_channel
+
         self.config = config
+        self.channel = make_channel(config)
         self.seed = seed
         self.episodes = episodes
         self.max_points = max_points
@@ -141,9 +144,7 @@ class EvalImages:
 
     def _require_symbols(self) -> None:
         """Refuse, in one line, a binary channel: the pictures draw complex symbols."""
-        from effcomm.channel import make_channel
-
-        channel = make_channel(self.config)
+        channel = self.channel
         if channel.bits:
             raise ValueError(
                 f"EvalImages draws complex symbols: the {channel.describe()} channel's messages are "

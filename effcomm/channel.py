@@ -532,6 +532,8 @@ class RayleighChannel(Channel):
     @classmethod
     def fields_from_tag(cls, rest: str) -> dict[str, Any]:
         fading, _, csi = rest.partition("-")
+        if fading not in FADING_KINDS or csi not in ("csi", "nocsi"):
+            raise ValueError(f"a {cls.name} tag is {cls.tag_pattern()!r}, got {rest!r} after {cls.name!r}")
         return {"fading": fading, "csi": csi == "csi"}
 
     @classmethod
@@ -596,7 +598,9 @@ class _Binary(Channel):
 
     @classmethod
     def fields_from_tag(cls, rest: str) -> dict[str, Any]:
-        return {"bits": int(rest) if rest.isdigit() else 0}
+        if not rest.isdigit():
+            raise ValueError(f"a {cls.name} tag is {cls.tag_pattern()!r}, got {rest!r} after {cls.name!r}")
+        return {"bits": int(rest)}
 
     @classmethod
     def tag_pattern(cls) -> str:

@@ -80,6 +80,19 @@ def test_the_file_names_say_the_channel_and_awgn_keeps_fig1() -> None:
     assert _FIG1_PBS == FIG1_PBS  # the CLI's help names the default grid
 
 
+@pytest.mark.parametrize(
+    ("kind", "rest"),
+    [("bsc", ""), ("bsc", "x"), ("bec", "-4"), ("rayleigh", "fast"), ("rayleigh", "slow-csi")],
+)
+def test_a_tag_no_channel_makes_is_refused_by_its_class(kind: str, rest: str) -> None:
+    from effcomm.channel import CHANNELS
+
+    with pytest.raises(ValueError, match=f"a {kind} tag is"):
+        CHANNELS[kind].fields_from_tag(rest)
+    assert CHANNELS["bsc"].fields_from_tag("4") == {"bits": 4}
+    assert CHANNELS["rayleigh"].fields_from_tag("block-nocsi") == {"fading": "block", "csi": False}
+
+
 def _record_plots(monkeypatch: pytest.MonkeyPatch) -> list[dict[str, Any]]:
     drawn: list[dict[str, Any]] = []
     plot = curves._plot

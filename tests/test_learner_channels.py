@@ -89,6 +89,9 @@ def test_shapes_follow_the_spaces_and_the_channel(case: str) -> None:
     assert policy.obs_keys()[2] == channel.realisation_key
     assert ("h" in policy.obs_keys()) == bool(channel.fading)
     buffer = model.replay_buffer
+    assert (
+        buffer.key == policy.realisation_key and model.replay_buffer_kwargs["realisation_key"] == buffer.key
+    )
     assert buffer.dims["noise"] == (channel.bits or 2) and ("h" in buffer.dims) == bool(channel.fading)
     assert buffer.dims["actions"] == message + 2
     # The replay buffer stores and replays the observation's realisation keys.

@@ -97,6 +97,9 @@ class RecurrentReplayBuffer(BaseBuffer):
     :param handle_timeout_termination: treat truncation as non-terminal (bootstrap through time-outs).
     :param hidden_size: width of each memory (Table I: 64).
     :param n_critics: critics whose memories are stored beside b₁ and b₂ (1: the paper; 2: twin critics).
+    :param realisation_key: the observation's realisation entry (the channel's ``realisation_key``, which
+        :class:`~agents.rmaddpg.RMADDPG` passes from its policy's channel); None: the space's one entry
+        that is not an agent's, the gain or the SNR.
     """
 
     def __init__(
@@ -110,6 +113,7 @@ class RecurrentReplayBuffer(BaseBuffer):
         handle_timeout_termination: bool = True,
         hidden_size: int = 64,
         n_critics: int = 1,
+        realisation_key: str | None = None,
     ) -> None:
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
         if optimize_memory_usage:
@@ -121,8 +125,12 @@ class RecurrentReplayBuffer(BaseBuffer):
         self.optimize_memory_usage = False
         keys = observation_space.spaces
         #: The observation's realisation entry (the channel's ``realisation_key``: ``noise``, or a binary
-        #: channel's ``flips`` / ``erasures``): the one entry that is not an agent's, the gain or the SNR.
-        self.key = next((k for k in keys if k not in ("guide", "scout", "h", "snr_db")), "noise")
+        #: channel's ``flips`` / ``erasures``).
+        self.key = realisation_key or next(
+            (k for k in keys if k not in ("guide", "scout", "h", "snr_db")), "noise"
+        )
+        if self.key not in keys:
+            raise ValueError(f"the observation space has no {self.key!r} entry (the channel's realisation)")
         obs_dims = {key: int(observation_space[key].shape[0]) for key in ("guide", "scout", self.key)}  # type: ignore[index]
         obs_dims["noise"] = obs_dims[self.key]
         action_dim = int(action_space.shape[0])

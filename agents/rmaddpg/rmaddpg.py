@@ -294,6 +294,12 @@ class RMADDPG(OffPolicyAlgorithm):
                     self.policy_kwargs.setdefault("channel", config_channel_spec(config))
         self.replay_buffer_kwargs.setdefault("hidden_size", self.policy_kwargs.get("gru_size", 64))
         self.replay_buffer_kwargs.setdefault("n_critics", self.policy_kwargs.get("n_critics", 1))
+        buffer_class = self.replay_buffer_class
+        if isinstance(buffer_class, type) and issubclass(buffer_class, RecurrentReplayBuffer):
+            from effcomm.torch_channel import channel_from_spec
+
+            key = channel_from_spec(self.policy_kwargs.get("channel")).realisation_key
+            self.replay_buffer_kwargs.setdefault("realisation_key", key)
         super()._setup_model()
         self._create_aliases()
         if self._noise_rng is None:
