@@ -648,6 +648,15 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
     checkpoint = run_dir / "final_model.zip"
     digest = sha256_file(checkpoint) if checkpoint.is_file() else None
     threads = cfg.get("threads")
+    kept = (cfg.get("warm_start") or {}).get("kept")
+    what = (
+        "the model at the end of training (`kind` `final` in `runs/zoo/index.csv`; no snapshot was picked)"
+        if not kept
+        else "the model at the end of training, whose actors are those of the warm start's best evaluation "
+        f"on the in-training evaluation set (`warm_start_keep: best`: update {kept['warm_updates']}, P_fail "
+        f"{float(kept['p_fail']):.3g} of {kept['episodes']} episodes of stream seed + 2·10⁶; `kind` `selected` "
+        "in `runs/zoo/index.csv`; the held-out episodes below took no part in the choice)"
+    )
     lines = [
         f"# {learner}, {cfg['env_id']} ({snr_text}, steps_max {env['steps_max']}, "
         f"context {str(env['context']).lower()}), seed {cfg['seed']}{recipe}",
@@ -655,8 +664,7 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
         f"The final model of a training run of {learner}"
         + (f" with recipe `{recipes[0]}`" if len(recipes) == 1 else "")
         + f": environment `{cfg['env_id']}`, {snr_text}, steps_max {env['steps_max']}, context "
-        f"{str(env['context']).lower()}, training seed {cfg['seed']}. `final_model.zip` is the model at the "
-        "end of training (`kind` `final` in `runs/zoo/index.csv`; no snapshot was picked)"
+        f"{str(env['context']).lower()}, training seed {cfg['seed']}. `final_model.zip` is {what}"
         + (f", SHA-256 `{digest}`." if digest else "."),
         "",
         "## Training",

@@ -227,6 +227,17 @@ def test_the_card_names_the_training_hardware_or_says_it_was_not_recorded(run_di
     assert ".venv/bin/python -m agents.train --seed 1 --run-dir runs/zoo/rmaddpg/GuideScout-v0_5" in text
 
 
+def test_the_card_says_when_the_warm_start_kept_its_best_evaluation(run_dir: Path) -> None:
+    assert "no snapshot was picked" in folder_readme(run_dir, [])
+    cfg = yaml.safe_load((run_dir / "config.yml").read_text())
+    kept = {"warm_updates": 1500, "p_fail": 5e-05, "episodes": 20000, "ci95_low": 0.0, "ci95_high": 2e-4}
+    cfg["warm_start"] = {**(cfg.get("warm_start") or {}), "kept": kept}
+    (run_dir / "config.yml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    text = folder_readme(run_dir, [])
+    assert "no snapshot was picked" not in text and "`kind` `selected`" in text
+    assert "update 1500, P_fail 5e-05 of 20000 episodes of stream seed + 2·10⁶" in text
+
+
 def test_readme_and_table_list_every_point_the_model_is_used_at() -> None:
     rows = [_comparison(55, 1, 2), _comparison(45, 3, 20), _comparison(40, 7, 30)]
     text = folder_readme(FOLDER, rows)
