@@ -654,8 +654,8 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
         if not kept
         else "the model at the end of training, whose actors are those of the warm start's best evaluation "
         f"on the in-training evaluation set (`warm_start_keep: best`: update {kept['warm_updates']}, P_fail "
-        f"{float(kept['p_fail']):.3g} of {kept['episodes']} episodes of stream seed + 2·10⁶; `kind` `selected` "
-        "in `runs/zoo/index.csv`; the held-out episodes below took no part in the choice)"
+        f"{float(kept['p_fail']):.3g} of {kept['episodes']} episodes of stream seed + 2·10⁶; `kind` "
+        "`selected` in `runs/zoo/index.csv`; the held-out episodes below took no part in the choice)"
     )
     lines = [
         f"# {learner}, {cfg['env_id']} ({snr_text}, steps_max {env['steps_max']}, "
