@@ -37,3 +37,19 @@ def relax_both():
         return out
 
     return run
+
+
+@pytest.fixture
+def train_small():
+    """A function ``(run_dir, *argv) -> exit code``: ``effcomm train`` (:func:`agents.train.run`) on
+    ``effcomm/GuideScoutSmall-v0`` into ``run_dir``, quietly, with the further options ``argv``."""
+    import argparse
+
+    from agents import train
+
+    def run(run_dir, *argv):
+        parser = train.add_arguments(argparse.ArgumentParser())
+        base = ["--env-id", "effcomm/GuideScoutSmall-v0", "--run-dir", str(run_dir), "--verbose", "0"]
+        return train.run(parser.parse_args([*base, *argv]))
+
+    return run

@@ -5,6 +5,7 @@ gradient path, devices, world checks and resumed training streams."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -286,34 +287,18 @@ def test_interrupted_warm_start_continues_exactly(tmp_path: Path) -> None:
         assert torch.equal(a, b)
 
 
-def test_train_cli_resumes_an_interrupted_warm_start(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_train_cli_resumes_an_interrupted_warm_start(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, train_small: Any
+) -> None:
     """`agents.train` keeps the warm start's state in the run folder; `--resume RUN/warm_start_checkpoint.pt`
     finishes it with the same weights as an uninterrupted run, and a fresh run refuses that folder."""
-    import argparse
-
     from agents import loading, train
 
     warm = "warm_start={updates: 2, batch_size: 16, stages: [{updates: 2, batch_size: 24}]}"
 
     def run(run_dir: Path, *extra: str) -> int:
-        args = train.add_arguments(argparse.ArgumentParser()).parse_args(
-            [
-                "--env-id",
-                "effcomm/GuideScoutSmall-v0",
-                "--run-dir",
-                str(run_dir),
-                "--verbose",
-                "0",
-                "--hyperparams",
-                warm,
-                "n_timesteps=0",
-                "warm_start_eval_every=2",
-                "eval_episodes=16",
-                "final_eval_episodes=0",
-                *extra,
-            ]
-        )
-        return train.run(args)
+        settings = ["n_timesteps=0", "warm_start_eval_every=2", "eval_episodes=16", "final_eval_episodes=0"]
+        return int(train_small(run_dir, "--hyperparams", warm, *settings, *extra))
 
     assert run(tmp_path / "whole") == 0
     real = loading.play_episodes

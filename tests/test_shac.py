@@ -3,7 +3,6 @@ into the guide, the TD(λ) targets, exact resumption, learning on a small world,
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 from typing import Any
 
@@ -182,33 +181,21 @@ def test_a_few_updates_raise_the_return_and_deploy_the_chosen_actors() -> None:
             assert torch.equal(a, b)
 
 
-def test_train_cli_runs_and_resumes_a_shac_phase(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_train_cli_runs_and_resumes_a_shac_phase(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, train_small: Any
+) -> None:
     """`agents.train` runs SHAC after the (here absent) warm start, keeps its state in the run folder, and
     `--resume RUN/shac_checkpoint.pt` finishes with the same weights as an uninterrupted run."""
     from agents import loading, train
 
     phase = "shac={updates: 4, horizon: 3, batch_size: 16, critic_warmup: 1}"
+    recipe = str(Path(train.__file__).with_name("hyperparams") / "rmaddpg_shac.yml")
 
     def run(run_dir: Path, *extra: str) -> int:
-        args = train.add_arguments(argparse.ArgumentParser()).parse_args(
-            [
-                "--env-id",
-                "effcomm/GuideScoutSmall-v0",
-                "--run-dir",
-                str(run_dir),
-                "--verbose",
-                "0",
-                "--hyperparams-file",
-                str(Path(train.__file__).with_name("hyperparams") / "rmaddpg_shac.yml"),
-                "--hyperparams",
-                phase,
-                "shac_eval_every=2",
-                "eval_episodes=16",
-                "final_eval_episodes=0",
-                *extra,
-            ]
+        settings = ["shac_eval_every=2", "eval_episodes=16", "final_eval_episodes=0"]
+        return int(
+            train_small(run_dir, "--hyperparams-file", recipe, "--hyperparams", phase, *settings, *extra)
         )
-        return train.run(args)
 
     assert run(tmp_path / "whole") == 0
     assert (tmp_path / "whole" / train.SHAC_VALUE).is_file()

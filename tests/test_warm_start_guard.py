@@ -4,7 +4,6 @@ are those of the best in-training evaluation."""
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 from pathlib import Path
@@ -113,27 +112,13 @@ def test_the_guard_resumes_exactly(tmp_path: Path, monkeypatch: pytest.MonkeyPat
         assert torch.equal(a, b)
 
 
-def train_small(run_dir: Path, *extra: str) -> int:
-    from agents import train
+WARM = "warm_start={updates: 8, batch_size: 16, learning_rate: 0.01, final_learning_rate: 0.01}"
+SETTINGS = ("n_timesteps=0", "warm_start_eval_every=2", "eval_episodes=64", "final_eval_episodes=0")
 
-    args = train.add_arguments(argparse.ArgumentParser()).parse_args(
-        [
-            "--env-id",
-            "effcomm/GuideScoutSmall-v0",
-            "--run-dir",
-            str(run_dir),
-            "--verbose",
-            "0",
-            "--hyperparams",
-            "warm_start={updates: 8, batch_size: 16, learning_rate: 0.01, final_learning_rate: 0.01}",
-            "n_timesteps=0",
-            "warm_start_eval_every=2",
-            "eval_episodes=64",
-            "final_eval_episodes=0",
-            *extra,
-        ]
-    )
-    return train.run(args)
+
+def run_small(train_small: Any, run_dir: Path, *hyperparams: str, flags: tuple[str, ...] = ()) -> int:
+    """The small world's warm start of 8 updates, evaluated every 2, with further hyperparameters."""
+    return int(train_small(run_dir, *flags, "--hyperparams", WARM, *SETTINGS, *hyperparams))
 
 
 def rows_of(path: Path) -> list[dict[str, str]]:
@@ -141,13 +126,13 @@ def rows_of(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
-def test_keep_best_ends_with_the_best_evaluated_actors(tmp_path: Path) -> None:
+def test_keep_best_ends_with_the_best_evaluated_actors(tmp_path: Path, train_small: Any) -> None:
     import yaml
 
     from agents import train
     from agents.loading import load_rmaddpg
 
-    assert train_small(tmp_path / "best", "warm_start_keep=best") == 0
+    assert run_small(train_small, tmp_path / "best", "warm_start_keep=best") == 0
     rows = rows_of(tmp_path / "best" / "warm_start_evaluations.csv")
     assert [int(r["warm_updates"]) for r in rows] == [2, 4, 6, 8]
     chosen = min(rows, key=lambda r: train.BestActors.rank(r))
@@ -168,18 +153,20 @@ def test_keep_best_ends_with_the_best_evaluated_actors(tmp_path: Path) -> None:
     ("override", "message"),
     [("warm_start_keep=last", "warm_start_keep must be one of"), ("warm_start_eval_every=0", "needs")],
 )
-def test_bad_keep_is_refused(tmp_path: Path, override: str, message: str) -> None:
+def test_bad_keep_is_refused(tmp_path: Path, train_small: Any, override: str, message: str) -> None:
     with pytest.raises(ValueError, match=message):
-        train_small(tmp_path / "x", "warm_start_keep=best", override)
+        run_small(train_small, tmp_path / "x", "warm_start_keep=best", override)
 
 
-def test_keep_best_resumes_to_the_same_model(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_keep_best_resumes_to_the_same_model(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, train_small: Any
+) -> None:
     """Stopped during the evaluation that follows a checkpoint, the resumed run evaluates that update
     first, then goes on: the same rows and the same final actors as an uninterrupted run."""
     from agents import loading, train
     from agents.loading import load_rmaddpg
 
-    assert train_small(tmp_path / "whole", "warm_start_keep=best") == 0
+    assert run_small(train_small, tmp_path / "whole", "warm_start_keep=best") == 0
     real = loading.play_episodes
     calls: list[int] = []
 
@@ -190,10 +177,12 @@ def test_keep_best_resumes_to_the_same_model(tmp_path: Path, monkeypatch: pytest
         return real(*a, **k)
 
     monkeypatch.setattr(loading, "play_episodes", interrupt_second)
-    assert train_small(tmp_path / "cut", "warm_start_keep=best") == 130
+    assert run_small(train_small, tmp_path / "cut", "warm_start_keep=best") == 130
     ckpt = tmp_path / "cut" / train.WARM_START_CHECKPOINT
     assert ws.load_checkpoint(ckpt)["update"] == 4
-    assert train_small(tmp_path / "cut", "warm_start_keep=best", "--resume", str(ckpt)) == 0
+    assert (
+        run_small(train_small, tmp_path / "cut", "warm_start_keep=best", flags=("--resume", str(ckpt))) == 0
+    )
     strip = ("wall_seconds", "eval_seconds")
     whole_rows = [
         {k: v for k, v in r.items() if k not in strip}
