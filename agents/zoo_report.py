@@ -24,8 +24,8 @@ one has its spec and ``<prefix>_skipped`` (the reason) and no numbers. A row off
 
 A model "beats" a heuristic significantly when the upper end of its 95 % Wilson interval is below the
 heuristic's P_fail on those episodes. Prints one JSON object per model and a Markdown table
-(``--markdown F`` writes it atomically); ``--readmes`` writes each final model's folder ``README.md`` (its
-model card, :func:`folder_readme`).
+(``--markdown F`` writes it atomically); ``--readmes`` writes the ``README.md`` of each folder whose
+``final_model.zip`` is listed (its model card, :func:`folder_readme`).
 
 A model's evaluation is reused, not recomputed, only while it provably still holds: a saved record (the
 training run's ``final_eval.json``, or an entry of the folder's ``heldout_evaluations.json``, where this
@@ -819,7 +819,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--markdown", type=Path, default=None)
-    parser.add_argument("--readmes", action="store_true", help="write each final model's folder README")
+    parser.add_argument(
+        "--readmes",
+        action="store_true",
+        help="write the README of each folder whose final_model.zip is listed",
+    )
     args = parser.parse_args(argv)
     try:
         rows = read_zoo_index(INDEX, recipes=None, algos=None)
@@ -854,7 +858,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.readmes:
             from effcomm.io import atomic_write_text
 
-            finals = sorted({r.listed for r in rows if r.kind == "final"})
+            # every folder's final_model.zip: the model at the end of training, whatever its kind says of
+            # how its weights were chosen (a warm start that kept its best evaluation: selected)
+            finals = sorted({r.listed for r in rows if Path(r.listed).name == "final_model.zip"})
             for path in finals:
                 folder = (PROJECT_ROOT / path).parent
                 mine = [r for r in results if r["path"] == path]

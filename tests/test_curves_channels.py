@@ -465,3 +465,28 @@ def test_the_committed_binary_figures_are_against_pb(channel: str) -> None:
     _check_rule(fig2)
     assert sorted(int(r["steps_max"]) for r in fig2) == [40, 45, 50, 55]
     assert {float(r["pb"]) for r in fig2} == {fig2_pb}
+
+
+def test_the_committed_bsc_4_figures_hold_hc_bits_and_every_listed_learned_point() -> None:
+    """Fig. 1 on the BSC with 4 bits (``BSC4_CURVES_ARGS``): HC (Bits) at every pb of the grid, and every
+    zoo row of that channel and recipe (each seed at each pb it is listed at), all under the channels' rule."""
+    from effcomm.curves import read_zoo_index
+
+    variable = "BSC4_CURVES_ARGS"
+    assert _make_words(variable, "--channel") == ["bsc"] and _make_words(variable, "--bits") == ["4"]
+    recipe = _make_words(variable, "--zoo-recipe")
+    pbs = sorted(float(x) for x in _make_words(variable, "--pb-values"))
+    rows = _rows(FIGURES / "fig1_bsc-4.csv")
+    _check_rule(rows)
+    assert sorted(float(r["pb"]) for r in rows if r["policy"] == "hc-bits") == pbs
+    learned = sorted((r["spec"], float(r["pb"])) for r in rows if r["recipe"])
+    listed = sorted(
+        (z.listed, float(z.pb))
+        for z in read_zoo_index(ROOT / "runs" / "zoo" / "index.csv", recipes=recipe, channels=["bsc-4"])
+        if z.pb is not None and float(z.pb) in pbs
+    )
+    assert learned == listed and len({spec for spec, _ in learned}) == 3
+    assert {(r["channel"], r["bits"], r["steps_max"]) for r in rows} == {("bsc", "4", "45")}
+    fig2 = _rows(FIGURES / "fig2_bsc-4.csv")
+    _check_rule(fig2)
+    assert {float(r["pb"]) for r in fig2} == {float(_make_words(variable, "--fig2-pb")[0])}
