@@ -12,7 +12,9 @@ The run itself is :class:`agents.frontend.Trainer`'s; this module is R-MADDPG's 
   ``train/episode_steps`` (unrolled steps charged so far), and at
   each of its evaluations ``eval/p_fail`` with ``eval/p_fail_ci_low`` / ``eval/p_fail_ci_high``, the other
   ``eval/…`` scalars and the ``eval/constellation`` and ``eval/rollout`` pictures;
-  ``warm_start_evaluations.csv`` — the same evaluations as a table;
+  ``warm_start_evaluations.csv`` — the same evaluations as a table; with ``warm_start_keep: best``,
+  ``warm_start_best.pt`` (the best-evaluated actors, while the run goes on; the model ends with them and
+  ``config.yml`` says which under ``warm_start.kept``);
 * ``tb_shac/`` and ``shac_evaluations.csv`` — the same for the SHAC phase (``shac`` hyperparameter,
   :mod:`agents.rmaddpg.shac`; after the warm start, before R-MADDPG's phase), whose evaluations play both
   the online and the Polyak-averaged actors (column ``actors``); ``shac_value.pt`` — its value nets, its
