@@ -87,13 +87,14 @@ TITLES = {
 def equal_terms(config: Any) -> str | None:
     """The spec of the comparison on equal terms on a config's channel: the best heuristic whose halves
     share nothing beyond the channel that runs there (docs/channels.md, docs/results/heuristics), or None
-    where none runs (fast Rayleigh fading without CSI).
+    where none runs (fast Rayleigh fading without CSI; a binary channel whose errors HC (Bits) has no
+    receiver for, such as the Z channel).
 
     :param config: the row's :class:`~effcomm.envs.config.GuideScoutConfig`.
     """
-    if sends_bits(config):
-        return BINARY_EQUAL_TERMS
     channel = make_channel(config)
+    if sends_bits(config):
+        return BINARY_EQUAL_TERMS if channel.bit_errors else None
     if channel.fading is not None and not channel.csi:
         return PILOT_EQUAL_TERMS if channel.fading == "block" else None
     return EQUAL_TERMS

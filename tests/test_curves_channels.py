@@ -469,7 +469,7 @@ def test_the_committed_binary_figures_are_against_pb(channel: str) -> None:
 
 def test_the_committed_bsc_4_figures_hold_hc_bits_and_every_listed_learned_point() -> None:
     """Fig. 1 on the BSC with 4 bits (``BSC4_CURVES_ARGS``): HC (Bits) at every pb of the grid, and every
-    zoo row of that channel and recipe (each seed at each pb it is listed at), all under the channels' rule."""
+    zoo row of that channel and recipe (each seed at each pb it is listed at), under the channels' rule."""
     from effcomm.curves import read_zoo_index
 
     variable = "BSC4_CURVES_ARGS"

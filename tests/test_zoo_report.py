@@ -482,3 +482,13 @@ def test_the_command_refuses_a_row_on_another_channel_than_its_model(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"index row {folder / 'final_model.zip'} (5 dB): channel rayleigh" in err
     assert "config.yml's env is awgn, the checkpoint's channel is awgn" in err
+
+
+def test_the_equal_terms_baseline_follows_the_channel() -> None:
+    from agents.zoo_report import equal_terms
+    from effcomm.envs import GuideScoutConfig
+
+    assert equal_terms(GuideScoutConfig()) == "hc-search"
+    assert equal_terms(GuideScoutConfig(channel="bsc", bits=4, pb=0.05)) == "hc-bits"
+    assert equal_terms(GuideScoutConfig(channel="zc", bits=4, pb=0.1)) is None  # HC (Bits) refuses it
+    assert equal_terms(GuideScoutConfig(channel="rayleigh", fading="fast", csi=False)) is None
