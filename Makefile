@@ -48,6 +48,9 @@ BSC_CURVES_ARGS := --channel bsc --bits 8 --policies hc-bits --pb-values 0.01 0.
 # The BSC with 4 bits a step: HC (Bits) and the zoo's guarded-best models of that channel (spike guard and early
 # stopping of the warm start; listed at pb 0.02 ... 0.2), Fig. 2 at their training point pb = 0.05.
 BSC4_CURVES_ARGS := --channel bsc --bits 4 --policies hc-bits --pb-values 0.02 0.05 0.1 0.15 0.2 --fig2-pb 0.05 --zoo runs/zoo/index.csv --zoo-recipe guarded-best
+# The Z channel with 4 bits a step: no heuristic runs there (HC (Bits) refuses it, with a notice); the zoo's
+# guarded-best models of that channel (trained at pb 0.1, listed at pb 0.05 ... 0.4).
+ZC4_CURVES_ARGS := --channel zc --bits 4 --policies hc-bits --pb-values 0.05 0.1 0.15 0.2 0.3 0.4 --fig2-pb 0.1 --zoo runs/zoo/index.csv --zoo-recipe guarded-best
 BEC_CURVES_ARGS := --channel bec --bits 8 --policies hc-bits --pb-values 0.1 0.2 0.3 0.4 0.5 0.6 0.7 0.8 0.9 --fig2-pb 0.7
 # Block fading without receiver CSI: the pilot receivers (eight pilot steps, then coherent decoding with the
 # MMSE gain estimate).
@@ -58,6 +61,7 @@ curves-channels: $(STAMP)
 	$(BIN)/effcomm curves --out results/curves-channels $(RAYLEIGH_CURVES_ARGS) --fading block $(CHANNEL_RULE)
 	$(BIN)/effcomm curves --out results/curves-channels $(BSC_CURVES_ARGS) $(CHANNEL_RULE)
 	$(BIN)/effcomm curves --out results/curves-channels $(BSC4_CURVES_ARGS) $(CHANNEL_RULE)
+	$(BIN)/effcomm curves --out results/curves-channels $(ZC4_CURVES_ARGS) $(CHANNEL_RULE)
 	$(BIN)/effcomm curves --out results/curves-channels $(BEC_CURVES_ARGS) $(CHANNEL_RULE)
 	$(BIN)/effcomm curves --out results/curves-channels $(NOCSI_CURVES_ARGS) $(CHANNEL_RULE)
 

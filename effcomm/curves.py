@@ -972,7 +972,7 @@ def make_curves(
         the same episodes' treasures and noise), its rows in Fig. 1's CSV with ``channel`` awgn.
     :param on_skip: called with ``(spec, reason)`` for each policy that refuses the channel.
     :raises ValueError: (one line) a zoo index without a row of the channel (or a bad index), or no
-        policy that runs on the channel.
+        policy that runs on the channel and no zoo model of it.
     """
     from effcomm.policies import make_policy, shared_knowledge
 
@@ -984,7 +984,7 @@ def make_curves(
     if base.channel != "awgn":  # builds every spec (a bad one fails at once), then asks it the channel
         probe = fig1_configs(base, snrs, pbs, fig1_steps)[0]
         refused = {spec: why for spec in policies if (why := channel_refusal(spec, probe))}
-        if refused and len(refused) == len(policies):
+        if refused and len(refused) == len(policies) and not zoo_rows:  # the zoo's models may be all there is
             reasons = "; ".join(f"{spec} ({why})" for spec, why in refused.items())
             raise ValueError(f"no policy runs on the {channel_words(base)} channel: {reasons}")
         for spec, why in refused.items():

@@ -330,6 +330,26 @@ def test_zoo_on_a_channel_without_rows_of_it_is_one_line(
     assert not (tmp_path / "out").exists()
 
 
+def test_a_channel_with_zoo_models_alone_is_drawn(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """On the Z channel no heuristic runs (HC (Bits) refuses it, with a notice), and the figure is the
+    zoo's model of the channel alone."""
+    model = ROOT / "runs" / "zoo" / "rmaddpg" / "GuideScout-v0_25" / "final_model.zip"
+    index = tmp_path / "index.csv"
+    index.write_text(
+        "path,algo,snr_db,steps_max,context,seed,kind,recipe,channel,pb\n"
+        f"{model},rmaddpg,,45,true,0,selected,guarded-best,zc-4,0.1\n",
+        encoding="utf-8",
+    )
+    argv = _argv(tmp_path / "out", "--channel", "zc", "--bits", "4", "--policies", "hc-bits")
+    argv += ["--pb-values", "0.1", "--fig2-pb", "0.1", "--zoo", str(index), "--zoo-recipe", "guarded-best"]
+    assert _exit_code(argv) == 0
+    assert "skipped hc-bits:" in capsys.readouterr().out
+    rows = _rows(tmp_path / "out" / "fig1_zc-4.csv")
+    assert [(r["policy"], r["recipe"], r["pb"], r["episodes"]) for r in rows] == [
+        ("rmaddpg", "guarded-best", "0.1", "64")
+    ]
+
+
 def test_a_refused_scheme_is_skipped_with_a_notice(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -467,26 +487,32 @@ def test_the_committed_binary_figures_are_against_pb(channel: str) -> None:
     assert {float(r["pb"]) for r in fig2} == {fig2_pb}
 
 
-def test_the_committed_bsc_4_figures_hold_hc_bits_and_every_listed_learned_point() -> None:
-    """Fig. 1 on the BSC with 4 bits (``BSC4_CURVES_ARGS``): HC (Bits) at every pb of the grid, and every
-    zoo row of that channel and recipe (each seed at each pb it is listed at), under the channels' rule."""
+@pytest.mark.parametrize(("variable", "tag", "heuristic"), [("BSC4", "bsc-4", True), ("ZC4", "zc-4", False)])
+def test_the_committed_4_bit_figures_hold_every_listed_learned_point(
+    variable: str, tag: str, heuristic: bool
+) -> None:
+    """Fig. 1 on a binary channel with 4 bits (``<CHANNEL>4_CURVES_ARGS``): HC (Bits) at every pb of the grid
+    where it runs (not on the Z channel), and every zoo row of that channel and recipe (each seed at each pb
+    it is listed at), under the channels' rule."""
     from effcomm.curves import read_zoo_index
 
-    variable = "BSC4_CURVES_ARGS"
-    assert _make_words(variable, "--channel") == ["bsc"] and _make_words(variable, "--bits") == ["4"]
+    variable = f"{variable}_CURVES_ARGS"
+    channel = tag.split("-")[0]
+    assert _make_words(variable, "--channel") == [channel] and _make_words(variable, "--bits") == ["4"]
     recipe = _make_words(variable, "--zoo-recipe")
     pbs = sorted(float(x) for x in _make_words(variable, "--pb-values"))
-    rows = _rows(FIGURES / "fig1_bsc-4.csv")
+    rows = _rows(FIGURES / f"fig1_{tag}.csv")
     _check_rule(rows)
-    assert sorted(float(r["pb"]) for r in rows if r["policy"] == "hc-bits") == pbs
+    hc = sorted(float(r["pb"]) for r in rows if r["policy"] == "hc-bits")
+    assert hc == (pbs if heuristic else [])
     learned = sorted((r["spec"], float(r["pb"])) for r in rows if r["recipe"])
     listed = sorted(
         (z.listed, float(z.pb))
-        for z in read_zoo_index(ROOT / "runs" / "zoo" / "index.csv", recipes=recipe, channels=["bsc-4"])
+        for z in read_zoo_index(ROOT / "runs" / "zoo" / "index.csv", recipes=recipe, channels=[tag])
         if z.pb is not None and float(z.pb) in pbs
     )
     assert learned == listed and len({spec for spec, _ in learned}) == 3
-    assert {(r["channel"], r["bits"], r["steps_max"]) for r in rows} == {("bsc", "4", "45")}
-    fig2 = _rows(FIGURES / "fig2_bsc-4.csv")
+    assert {(r["channel"], r["bits"], r["steps_max"]) for r in rows} == {(channel, "4", "45")}
+    fig2 = _rows(FIGURES / f"fig2_{tag}.csv")
     _check_rule(fig2)
     assert {float(r["pb"]) for r in fig2} == {float(_make_words(variable, "--fig2-pb")[0])}

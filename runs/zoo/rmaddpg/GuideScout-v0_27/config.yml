@@ -1,0 +1,121 @@
+algo: rmaddpg
+env_id: effcomm/GuideScout-v0
+env:
+  height: 512
+  width: 512
+  k: 32.0
+  steps_max: 45
+  snr_db: 0.0
+  reward_distance: after
+  context: true
+  snr_db_range: null
+  observe_snr: false
+  channel: zc
+  bits: 4
+  pb: 0.1
+seed: 2
+hyperparams:
+  n_timesteps: 0
+  n_envs: 32
+  learning_rate: 0.001
+  gamma: 0.99
+  tau: 0.05
+  batch_size: 1024
+  noise_decay: 1500
+  noise_scale: 1.0
+  noise_min: 0.0
+  buffer_size: 1000000
+  learning_starts: 10000
+  train_freq: 1
+  gradient_steps: 2
+  policy_delay: 2
+  max_grad_norm: null
+  actor_start: 0
+  target_policy_noise: 0.0
+  target_noise_clip: 0.5
+  policy_kwargs:
+    net_arch:
+    - 64
+    - 64
+    gru_size: 64
+  eval_freq: 32000
+  eval_episodes: 20000
+  checkpoint_freq: 320000
+  final_eval_episodes: 100000
+  warm_start:
+    updates: 2500
+    batch_size: 256
+    learning_rate: 0.001
+    final_learning_rate: 0.0001
+    max_grad_norm: 1.0
+    skip_spikes: 10.0
+    stages:
+    - updates: 1500
+      batch_size: 1024
+      learning_rate: 0.0001
+      final_learning_rate: 1.0e-05
+      max_grad_norm: 1.0
+  warm_start_eval_every: 250
+  warm_start_keep: best
+resume: null
+init_from: null
+budget: null
+train_stream_seed: 1000002
+train_stream_start: 0
+eval_stream_seed: 2000002
+heldout_stream_seed: 3000002
+command: 'effcomm train --channel zc --bits 4 --pb 0.1 --steps-max 45 --seed 2 --run-dir
+  runs/zoo/rmaddpg/GuideScout-v0_27 --threads 1 --hyperparams ''warm_start={updates:
+  2500, batch_size: 256, learning_rate: 1.0e-3, final_learning_rate: 1.0e-4, max_grad_norm:
+  1.0, skip_spikes: 10.0, stages: [{updates: 1500, batch_size: 1024, learning_rate:
+  1.0e-4, final_learning_rate: 1.0e-5, max_grad_norm: 1.0}]}'' warm_start_keep=best'
+threads: 1
+device: cpu
+commit: cfe36c1d7e9f224589f8df79e7a32d7cd5807029
+dirty: false
+dirty_files: []
+hardware:
+  cpu: AMD EPYC
+  cores: 2
+  machine: x86_64
+versions:
+  python: 3.11.7
+  torch: 2.13.0+cpu
+  stable_baselines3: 2.9.2
+  numpy: 2.4.6
+started: '2026-12-24T05:45:56Z'
+warm_start:
+  updates: 4000
+  resumed_at: 0
+  return: 1.820515751838684
+  p_fail_batch: 0.005859375
+  batch_size: 1024
+  learning_rate: 9.999999999999999e-06
+  grad_norm: 15.042577743530273
+  skipped: 104
+  seconds: 1664.5
+  eval_episodes: 20000
+  eval_p_fail: 0.00365
+  kept:
+    warm_updates: 4000
+    p_fail: 0.00365
+    ci95_low: 0.0029042115422513786
+    ci95_high: 0.004586422650643684
+    episodes: 20000
+    selected_on: the in-training evaluation set
+finished: '2026-12-24T06:13:43Z'
+wall_seconds: 1666.5
+timesteps_done: 0
+timesteps_per_second: 0.0
+cpu_seconds: 1168.0
+timesteps_per_cpu_second: 0.0
+updates_done: 0
+episodes_done: 0
+best: null
+final_eval:
+  episodes: 100000
+  failures: 378
+  p_fail: 0.00378
+  ci95:
+  - 0.0034182516399207173
+  - 0.004179871069531194
