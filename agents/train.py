@@ -207,13 +207,7 @@ def validate_run(params: dict[str, Any]) -> None:
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise ValueError(f"{key} must be an integer >= 0, got {value!r}")
     learning_rate_schedule(params.get("learning_rate"))
-    keep = params.get("warm_start_keep") or "final"  # absent: the last update's actors
-    if keep not in WARM_START_KEEP:
-        raise ValueError(f"warm_start_keep must be one of {', '.join(WARM_START_KEEP)}, got {keep!r}")
-    if keep == "best" and not params.get("warm_start_eval_every"):
-        raise ValueError(
-            "warm_start_keep: best needs warm_start_eval_every > 0 (the evaluations it chooses from)"
-        )
+    warm_start_keep(params)
     warm_start_options(params)
     shac_options(params)
 
@@ -226,6 +220,20 @@ def shac_options(params: dict[str, Any]) -> Any:
     from agents.rmaddpg.shac import ShacOptions
 
     return ShacOptions.from_mapping(params.get("shac"))
+
+
+def warm_start_keep(params: dict[str, Any]) -> str:
+    """The ``warm_start_keep`` hyperparameter, one of :data:`WARM_START_KEEP` (absent: ``final``, the last
+    update's actors). :param params: resolved hyperparameters. :raises ValueError: another value, or
+    ``best`` without warm-start evaluations to choose from."""
+    keep = params.get("warm_start_keep") or "final"
+    if keep not in WARM_START_KEEP:
+        raise ValueError(f"warm_start_keep must be one of {', '.join(WARM_START_KEEP)}, got {keep!r}")
+    if keep == "best" and not params.get("warm_start_eval_every"):
+        raise ValueError(
+            "warm_start_keep: best needs warm_start_eval_every > 0 (the evaluations it chooses from)"
+        )
+    return str(keep)
 
 
 def warm_start_options(params: dict[str, Any]) -> Any:
@@ -504,7 +512,7 @@ class RMADDPGTrainer(Trainer):
             int(params["warm_start_eval_every"]),
             run_dir,
             max_updates=self.warm_updates,
-            keep=str(params.get("warm_start_keep") or "final"),
+            keep=warm_start_keep(params),
         )
 
     def counts(self) -> dict[str, Any]:

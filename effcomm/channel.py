@@ -230,6 +230,11 @@ class Channel:
         """What :meth:`tag` makes, for a message: ``rayleigh-<fast|block>-<csi|nocsi>``, ``bsc-<bits>``."""
         return cls.name
 
+    @classmethod
+    def tag_error(cls, rest: str) -> ValueError:
+        """The one-line refusal of a tag whose part after the name (``rest``) this class never makes."""
+        return ValueError(f"a {cls.name} tag is {cls.tag_pattern()!r}, got {rest!r} after {cls.name!r}")
+
     def title(self) -> str:
         """The channel as figures' titles and messages name it, without the operating point that is a
         figure's axis (``pb``): ``rayleigh (fast, CSI)``, ``bsc (8 bits)``."""
@@ -533,7 +538,7 @@ class RayleighChannel(Channel):
     def fields_from_tag(cls, rest: str) -> dict[str, Any]:
         fading, _, csi = rest.partition("-")
         if fading not in FADING_KINDS or csi not in ("csi", "nocsi"):
-            raise ValueError(f"a {cls.name} tag is {cls.tag_pattern()!r}, got {rest!r} after {cls.name!r}")
+            raise cls.tag_error(rest)
         return {"fading": fading, "csi": csi == "csi"}
 
     @classmethod
@@ -599,7 +604,7 @@ class _Binary(Channel):
     @classmethod
     def fields_from_tag(cls, rest: str) -> dict[str, Any]:
         if not rest.isdigit():
-            raise ValueError(f"a {cls.name} tag is {cls.tag_pattern()!r}, got {rest!r} after {cls.name!r}")
+            raise cls.tag_error(rest)
         return {"bits": int(rest)}
 
     @classmethod
