@@ -329,8 +329,12 @@ class RMADDPGBatchedPolicy:
 
     def keep(self, mask: np.ndarray) -> None:
         """Drop the memories of the episodes that ended. :param mask: ``(n,)`` True for the ones kept."""
-        if self._fused is not None:
-            self._h1, self._h2 = self._h1[mask], self._h2[mask]
+        if self._fused is not None:  # in place: the kept rows moved to the front of the same buffers
+            from agents.rmaddpg.inference import compact_rows
+
+            kept = np.ascontiguousarray(mask, dtype=bool)
+            self._h1 = self._h1[: compact_rows(self._h1, kept)]
+            self._h2 = self._h2[: compact_rows(self._h2, kept)]
             return
         idx = torch.from_numpy(np.flatnonzero(mask)).to(self.device)
         self._b1 = self._b1.index_select(0, idx)

@@ -51,8 +51,9 @@ from effcomm.stopping import BlockRun, StoppingRule, sequential_interval
 #: cached result is reused only while it still holds: raise it with any change to the evaluator, the game
 #: or the policy loaders that can change what an evaluation of the same file on the same episodes returns.
 #: 2: a checkpoint's default (fused) inference computes tanh and σ by a rational function, and calls of
-#: fewer than four rows padded (docs/results/speed-learners.md).
-EVALUATION_VERSION = 2
+#: fewer than four rows padded (docs/results/speed-learners.md). 3: that inference's σ, tanh and GRU
+#: update with fused multiply-adds.
+EVALUATION_VERSION = 3
 DEFAULT_EPISODES = 1_000_000
 DEFAULT_CHUNK = 65536
 

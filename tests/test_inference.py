@@ -1,6 +1,6 @@
 """The fused inference of the R-MADDPG actors (agents.rmaddpg.inference) against torch's modules.
 
-Tolerances: features and products bit for bit; tanh within 6 ulp of float64 and σ within 3.5·2⁻²⁴ (the
+Tolerances: features and products bit for bit; tanh within 5.5 ulp of float64 and σ within 3·2⁻²⁴ (the
 largest errors over every float32, measured in docs/results/speed-learners.md; sampled here); one network
 step within 2·10⁻⁶ of torch's (outputs and memories of size ~1, after four float32 products); over whole
 episodes the two paths play the same game up to last-bit differences, so their failure counts and mean
@@ -9,6 +9,7 @@ lengths agree within the sampling noise of the episodes that end differently (bo
 
 from __future__ import annotations
 
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,7 @@ from agents.loading import (
 from agents.rmaddpg.inference import (
     MIN_ROWS,
     FusedActor,
+    _fma32,
     blas_sgemm,
     gru_pointwise,
     guide_features,
@@ -47,8 +49,8 @@ SNR_MODEL = ROOT / "runs/zoo/rmaddpg/GuideScoutSNR-v0_1/final_model.zip"
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
-TANH_ULP = 6.0  # the largest error over every float32: 5.72 (docs/results/speed-learners.md)
-SIGMOID_ABS = 3.5  # in units of 2⁻²⁴, likewise: 3.28
+TANH_ULP = 5.5  # the largest error over every float32: 5.28 (docs/results/speed-learners.md)
+SIGMOID_ABS = 3.0  # in units of 2⁻²⁴, likewise: 2.78
 
 
 @njit(cache=False)
@@ -97,16 +99,33 @@ def _negated(x: np.ndarray, which: int) -> np.ndarray:
     return out
 
 
-def test_sigmoid_is_half_plus_half_tanh_of_half_bit_for_bit() -> None:
-    """The scaled coefficients round exactly as ½ + ½·tanh(x/2) does: the same bits."""
+@njit(cache=False)
+def _fmas(a: np.ndarray, b: np.ndarray, c: np.ndarray, out: np.ndarray) -> None:
+    for i in range(a.shape[0]):
+        out[i] = _fma32(a[i], b[i], c[i])
+
+
+def test_the_fused_multiply_add_rounds_once() -> None:
+    """``_fma32`` is IEEE fusedMultiplyAdd: a·b + c exact, rounded once to float32 (the kernels' bits on
+    every CPU), where a product then a sum rounds twice."""
     rng = np.random.default_rng(3)
-    bits = rng.integers(0, 0x7F800000, 400_000, dtype=np.int64).astype(np.int32)  # finite positive floats
-    x = np.concatenate([bits.view(np.float32), -bits.view(np.float32), rng.normal(0, 10, 100_000)])
-    x = x.astype(np.float32)
-    a, b = np.empty_like(x), np.empty_like(x)
-    _apply(x, a, 0)
-    _apply(x, b, 2)
-    assert np.array_equal(a, b)
+    a, b = (rng.uniform(-2, 2, 20_000).astype(np.float32) for _ in "ab")
+    c = (-(a.astype(np.float64) * b) + rng.normal(0, 1e-6, a.shape)).astype(np.float32)  # cancellation
+    out = np.empty_like(a)
+    _fmas(a, b, c, out)
+    exact = [
+        Fraction(float(x)) * Fraction(float(y)) + Fraction(float(z))
+        for x, y, z in zip(a, b, c, strict=True)
+    ]
+    expected = np.array([float(v) for v in exact], dtype=np.float64).astype(np.float32)
+    # float(Fraction) rounds once to float64; the rare double rounding to float32 is told apart below
+    mismatch = out != expected
+    assert mismatch.mean() < 1e-3
+    for i in np.flatnonzero(mismatch):  # the exact value decides
+        lo, hi = sorted((out[i], expected[i]))
+        assert abs(Fraction(float(out[i])) - exact[i]) <= abs(Fraction(float(expected[i])) - exact[i])
+        assert np.nextafter(lo, np.float32(np.inf)) == hi
+    assert not np.array_equal(out, (a * b + c).astype(np.float32))  # not a product and a sum
 
 
 def test_the_blas_products_are_torchs_bit_for_bit() -> None:

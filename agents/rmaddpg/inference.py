@@ -36,12 +36,13 @@ its calling thread (``MKL_Set_Num_Threads_Local``, restored after), so an episod
 blocks, chunks, number of running episodes around it or torch threads.
 
 tanh (:func:`tanh32`) is a rational function ``x·P(t)/Q(t)`` of ``t = min(x², 9.1²)``, P and Q of degree 4
-(the coefficients below, fitted here), evaluated by Estrin's scheme and clamped to ±1: 23 IEEE float32
-operations, one division, no exponential; σ (:func:`sigmoid32`) is ``½ + ½·tanh(x/2)``, computed with the
-coefficients scaled by powers of two (the same bits, two operations fewer). The kernels are compiled
-without fast-math (no reassociation, no contraction into fused multiply-adds, no library calls), so the
-pointwise results are the same bits on any x86-64 CPU whatever its vector width. tanh is within 6 ulp of
-the exact value and σ within 3.5·2⁻²⁴ (:func:`pointwise_errors`, over every float32 in
+(the coefficients below, fitted here), evaluated by Estrin's scheme with fused multiply-adds and clamped
+to ±1: 14 IEEE float32 operations, one division, no exponential; σ (:func:`sigmoid32`) is
+``½ + ½·tanh(x/2)``, computed with the coefficients scaled by powers of two and its last step one fused
+multiply-add. The fused multiply-adds are explicit (``llvm.fma``, one rounding, :func:`_fma32`) and the
+kernels are otherwise compiled without fast-math (no reassociation, no contraction, no library calls), so
+the pointwise results are the same bits on any x86-64 CPU whatever its vector width. tanh is within 5.3
+ulp of the exact value and σ within 2.8·2⁻²⁴ (:func:`pointwise_errors`, over every float32 in
 ``docs/results/speed-learners.md``, sampled in ``tests/test_inference.py``), where torch's are within 1
 and 2 ulp: single steps agree with torch's modules to about 10⁻⁶, and some episodes end a step earlier or
 later (measured in the results log). The matrix products are torch's, and their kernels depend on the CPU
@@ -73,6 +74,7 @@ __all__ = [
     "FusedActor",
     "actor_forward",
     "blas_sgemm",
+    "compact_rows",
     "gru_pointwise",
     "guide_features",
     "guide_head",
@@ -112,10 +114,10 @@ _Q4 = np.float32(7.703897608735133e-07)
 TANH_CLAMP = np.float32(9.1)
 _HALF = np.float32(0.5)
 # σ(x) = ½ + ½·tanh(x/2) = ½ + x·P(x²/4)/(4·Q(x²/4)), |x| ≤ 18.2: the same rational with its
-# coefficients scaled by powers of two (c_k/4^(k+1) for P, c_k/4^k for Q), exact in float32, so every
-# rounding is that of ½ + ½·tanh32(x/2) scaled by a power of two: the same bits, two multiplications
-# fewer and a shorter dependency chain (tested on sampled floats in tests/test_inference.py). Divisions of
-# float32 by powers of two, hence exact: the same bits on every machine.
+# coefficients scaled by powers of two (c_k/4^(k+1) for P, c_k/4^k for Q), exact in float32, so P and Q
+# round as tanh32's at x/2 scaled by a power of two, two multiplications fewer; the last step
+# ½ + x·(P/Q) is one fused multiply-add. Divisions of float32 by powers of two, hence exact: the same
+# bits on every machine.
 _S0, _S1, _S2, _S3, _S4 = (c / np.float32(4.0 ** (k + 1)) for k, c in enumerate((_P0, _P1, _P2, _P3, _P4)))
 _R0, _R1, _R2, _R3, _R4 = (c / np.float32(4.0**k) for k, c in enumerate((_Q0, _Q1, _Q2, _Q3, _Q4)))
 #: |argument| bound of :func:`sigmoid32` (2 × :data:`TANH_CLAMP`).
@@ -126,29 +128,51 @@ _TANH_CLAMP2 = TANH_CLAMP * TANH_CLAMP
 _SIGMOID_CLAMP2 = SIGMOID_CLAMP * SIGMOID_CLAMP
 
 
+if TYPE_CHECKING:  # what the compiled code sees (numba types the intrinsic below)
+
+    def _fma32(a: np.float32, b: np.float32, c: np.float32) -> np.float32: ...
+
+else:
+
+    @intrinsic
+    def _fma32(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+        """``a·b + c`` in float32 with one rounding (IEEE fusedMultiplyAdd, LLVM's ``llvm.fma.f32``): an FMA
+        instruction where the CPU has one (every x86-64 CPU with AVX2), else the C library's correctly rounded
+        ``fmaf``, so the same bits everywhere, vectorised or not."""
+        sig = types.float32(types.float32, types.float32, types.float32)
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            flt = ir.FloatType()
+            fma = builder.module.declare_intrinsic("llvm.fma", [flt], ir.FunctionType(flt, [flt, flt, flt]))
+            return builder.call(fma, args)
+
+        return sig, codegen
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def tanh32(x: np.float32) -> np.float32:
     """tanh(x) in float32: ``t = min(x², 9.1²)``, ``clamp(x·P(t)/Q(t), ±1)`` with P and Q by Estrin's scheme
-    (``(c₀ + c₁t) + t²((c₂ + c₃t) + c₄t²)``): a fixed sequence of IEEE operations, within 6 ulp, odd,
+    (``fma(t², fma(c₄, t², fma(c₃, t, c₂)), fma(c₁, t, c₀))``): a fixed sequence of IEEE operations,
+    within 5.3 ulp, odd,
     exactly ±1 beyond ±9.1 (there ``x·P/Q`` is ``x/9.1`` times the rational's value at 9.1, at least 1)."""
     one = np.float32(1.0)
     t = min(x * x, _TANH_CLAMP2)
     t2 = t * t
-    p = (_P0 + _P1 * t) + t2 * ((_P2 + _P3 * t) + _P4 * t2)
-    q = (_Q0 + _Q1 * t) + t2 * ((_Q2 + _Q3 * t) + _Q4 * t2)
+    p = _fma32(t2, _fma32(_P4, t2, _fma32(_P3, t, _P2)), _fma32(_P1, t, _P0))
+    q = _fma32(t2, _fma32(_Q4, t2, _fma32(_Q3, t, _Q2)), _fma32(_Q1, t, _Q0))
     return min(max(x * p / q, -one), one)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def sigmoid32(x: np.float32) -> np.float32:
-    """σ(x) = ½ + ½·tanh(x/2) in float32, bit for bit ``0.5 + 0.5 * tanh32(0.5 * x)`` (:func:`tanh32` with
-    its coefficients scaled by powers of two; clamping to [0, 1] after the sum rounds as clamping tanh to
-    ±1 before it): within 3.5·2⁻²⁴ absolute, so 3.5 ulp where σ ≥ ½; exactly 0 and 1 beyond ±18.2."""
+    """σ(x) = ½ + ½·tanh(x/2) in float32, ``clamp(fma(x, P/Q, ½), [0, 1])`` with :func:`tanh32`'s P and Q
+    at x²/4 (their coefficients scaled by powers of two): within 2.8·2⁻²⁴ absolute, so 2.8 ulp where
+    σ ≥ ½; exactly 0 and 1 beyond ±18.2."""
     t = min(x * x, _SIGMOID_CLAMP2)
     t2 = t * t
-    p = (_S0 + _S1 * t) + t2 * ((_S2 + _S3 * t) + _S4 * t2)
-    q = (_R0 + _R1 * t) + t2 * ((_R2 + _R3 * t) + _R4 * t2)
-    return min(max(_HALF + x * p / q, np.float32(0.0)), np.float32(1.0))
+    p = _fma32(t2, _fma32(_S4, t2, _fma32(_S3, t, _S2)), _fma32(_S1, t, _S0))
+    q = _fma32(t2, _fma32(_R4, t2, _fma32(_R3, t, _R2)), _fma32(_R1, t, _R0))
+    return min(max(_fma32(x, p / q, _HALF), np.float32(0.0)), np.float32(1.0))
 
 
 @njit(cache=True, error_model="numpy")
@@ -279,22 +303,40 @@ def _gru_rows(
             k = width + j
             z = sigmoid32((gh[i, k] + b_hh[k]) + (gi[i, k] + b_ih[k]))
             k += width
-            c = tanh32((gi[i, k] + b_ih[k]) + (gh[i, k] + b_hh[k]) * r)
-            h[i, j] = (h[i, j] - c) * z + c
+            c = tanh32(_fma32(gh[i, k] + b_hh[k], r, gi[i, k] + b_ih[k]))
+            h[i, j] = _fma32(h[i, j] - c, z, c)
 
 
 @njit(cache=True, error_model="numpy")
 def gru_pointwise(gi: np.ndarray, gh: np.ndarray, b_ih: np.ndarray, b_hh: np.ndarray, h: np.ndarray) -> None:
     """The GRU cell's pointwise part, one pass a row: ``h`` is overwritten by the new memory (torch's gate
     order r, z, n; ``i = x·W_ihᵀ + b_ih``, ``g = h·W_hhᵀ + b_hh``) ``r = σ(g_r + i_r)``, ``z = σ(g_z + i_z)``,
-    ``n = tanh(i_n + r·g_n)``, ``h' = (h − n)·z + n``, in float32 as torch's ``gru_cell`` (σ and tanh by
-    :func:`sigmoid32`, :func:`tanh32`).
+    ``n = tanh(i_n + r·g_n)``, ``h' = (h − n)·z + n``, in float32 as torch's ``gru_cell`` but for σ and
+    tanh (:func:`sigmoid32`, :func:`tanh32`) and the two products-and-sums ``r·g_n + i_n`` and
+    ``(h − n)·z + n``, each one fused multiply-add (one rounding where torch rounds twice).
 
     :param gi: ``(n, 3H)`` float32, ``x·W_ihᵀ`` (the bias not yet added). :param gh: ``(n, 3H)`` float32,
         ``h·W_hhᵀ``. :param b_ih: ``(3H,)``. :param b_hh: ``(3H,)``. :param h: ``(n, H)`` float32 memory,
         updated in place.
     """
     _gru_rows(gi, gh, b_ih, b_hh, h, h.shape[0])
+
+
+@njit(cache=True, error_model="numpy")
+def compact_rows(h: np.ndarray, keep: np.ndarray) -> int:
+    """Move the rows of ``h`` whose ``keep`` is True to its front, in order, in place (no new array: the
+    memories of the episodes still running, after some ended); returns how many there are.
+
+    :param h: ``(n, H)`` C-contiguous memories. :param keep: ``(n,)`` bool.
+    """
+    out = 0
+    for i in range(h.shape[0]):
+        if keep[i]:
+            if out != i:
+                for j in range(h.shape[1]):
+                    h[out, j] = h[i, j]
+            out += 1
+    return out
 
 
 @njit(cache=True, error_model="numpy")
