@@ -611,6 +611,23 @@ def _channel_intro(config: Any, comparison: dict[str, Any]) -> str:
     )
 
 
+def _kept(path: Path) -> bool:
+    """Whether a run's file is there and kept with it: not ignored by git (a card lists what a clone has;
+    outside a checkout, whatever is there)."""
+    import subprocess
+
+    if not path.exists():
+        return False
+    try:
+        ignored = subprocess.run(
+            ["git", "check-ignore", "-q", str(path)], cwd=PROJECT_ROOT, capture_output=True, timeout=10
+        )
+    except (OSError, subprocess.SubprocessError):
+        return True
+    return ignored.returncode != 0  # 0: ignored; 1: not ignored; 128: not a checkout
+
+
+
 def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None) -> str:
     """A zoo folder's model card, written from its own files (config.yml, the checkpoint,
     warm_start_evaluations.csv, evaluations.csv, final_eval.json) and, if given, the held-out comparisons
@@ -777,7 +794,7 @@ def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None
         ("evaluations_abandoned.csv", "the evaluations of an interrupted leg after its last checkpoint"),
         ("scalars.csv", "every TensorBoard scalar"),
     )
-    files += [f"`{name}` ({what})" for name, what in optional if (run_dir / name).exists()]
+    files += [f"`{name}` ({what})" for name, what in optional if _kept(run_dir / name)]
     if (run_dir / "tb_1").is_dir():
         files.append("`tb_1/` (TensorBoard events)")
     no_context = "" if env["context"] else " --no-context"

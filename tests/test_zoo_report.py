@@ -20,6 +20,7 @@ from agents.zoo_report import (
     EQUAL_TERMS,
     LEGACY_NOTE,
     SHARED_REFERENCE,
+    _kept,
     compare,
     folder_readme,
     markdown,
@@ -492,3 +493,18 @@ def test_the_equal_terms_baseline_follows_the_channel() -> None:
     assert equal_terms(GuideScoutConfig(channel="bsc", bits=4, pb=0.05)) == "hc-bits"
     assert equal_terms(GuideScoutConfig(channel="zc", bits=4, pb=0.1)) is None  # HC (Bits) refuses it
     assert equal_terms(GuideScoutConfig(channel="rayleigh", fading="fast", csi=False)) is None
+
+
+def test_a_card_lists_only_the_files_a_clone_has() -> None:
+    """R-MADDPG's scalars.csv (about 2 MB) is ignored by git, so the card does not list it; an evaluation
+    CSV beside it is kept and listed; a missing file is not."""
+    run = ROOT / "runs" / "zoo" / "rmaddpg" / "_card_files_probe"
+    try:
+        run.mkdir(parents=True)
+        (run / "scalars.csv").write_text("tag,step,value\n")
+        (run / "warm_start_evaluations.csv").write_text("updates\n")
+        assert not _kept(run / "scalars.csv")
+        assert _kept(run / "warm_start_evaluations.csv")
+        assert not _kept(run / "evaluations.csv")
+    finally:
+        shutil.rmtree(run, ignore_errors=True)
