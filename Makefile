@@ -52,6 +52,9 @@ BSC4_CURVES_ARGS := --channel bsc --bits 4 --policies hc-bits --pb-values 0.02 0
 # guarded-best models of that channel (trained at pb 0.1, listed at pb 0.05 ... 0.4).
 ZC4_CURVES_ARGS := --channel zc --bits 4 --policies hc-bits --pb-values 0.05 0.1 0.15 0.2 0.3 0.4 --fig2-pb 0.1 --zoo runs/zoo/index.csv --zoo-recipe guarded-best
 BEC_CURVES_ARGS := --channel bec --bits 8 --policies hc-bits --pb-values 0.1 0.2 0.3 0.4 0.5 0.6 0.7 0.8 0.9 --fig2-pb 0.7
+# The BEC with 4 bits a step: HC (Bits) and the zoo's small-step-best models of that channel (the warm start's
+# first stage at a third of the default step size, early stopping; trained at pb 0.5, listed at 0.3 ... 0.7).
+BEC4_CURVES_ARGS := --channel bec --bits 4 --policies hc-bits --pb-values 0.3 0.4 0.5 0.6 0.7 --fig2-pb 0.5 --zoo runs/zoo/index.csv --zoo-recipe small-step-best
 # Block fading without receiver CSI: the pilot receivers (eight pilot steps, then coherent decoding with the
 # MMSE gain estimate).
 NOCSI_CURVES_ARGS := --channel rayleigh --fading block --no-csi --policies hc-mmse:info=decentralized,pilot=8 hc-2phase:info=decentralized,pilot=8 --snr-min -4 --snr-max 14 --snr-step 2
@@ -63,6 +66,7 @@ curves-channels: $(STAMP)
 	$(BIN)/effcomm curves --out results/curves-channels $(BSC4_CURVES_ARGS) $(CHANNEL_RULE)
 	$(BIN)/effcomm curves --out results/curves-channels $(ZC4_CURVES_ARGS) $(CHANNEL_RULE)
 	$(BIN)/effcomm curves --out results/curves-channels $(BEC_CURVES_ARGS) $(CHANNEL_RULE)
+	$(BIN)/effcomm curves --out results/curves-channels $(BEC4_CURVES_ARGS) $(CHANNEL_RULE)
 	$(BIN)/effcomm curves --out results/curves-channels $(NOCSI_CURVES_ARGS) $(CHANNEL_RULE)
 
 # Lint and type checks (CI runs them after the tests, .ci/run); both run even if the first fails.

@@ -487,7 +487,10 @@ def test_the_committed_binary_figures_are_against_pb(channel: str) -> None:
     assert {float(r["pb"]) for r in fig2} == {fig2_pb}
 
 
-@pytest.mark.parametrize(("variable", "tag", "heuristic"), [("BSC4", "bsc-4", True), ("ZC4", "zc-4", False)])
+@pytest.mark.parametrize(
+    ("variable", "tag", "heuristic"),
+    [("BSC4", "bsc-4", True), ("ZC4", "zc-4", False), ("BEC4", "bec-4", True)],
+)
 def test_the_committed_4_bit_figures_hold_every_listed_learned_point(
     variable: str, tag: str, heuristic: bool
 ) -> None:
@@ -516,3 +519,4 @@ def test_the_committed_4_bit_figures_hold_every_listed_learned_point(
     fig2 = _rows(FIGURES / f"fig2_{tag}.csv")
     _check_rule(fig2)
     assert {float(r["pb"]) for r in fig2} == {float(_make_words(variable, "--fig2-pb")[0])}
+
