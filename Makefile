@@ -56,8 +56,8 @@ BEC_CURVES_ARGS := --channel bec --bits 8 --policies hc-bits --pb-values 0.1 0.2
 # first stage at a third of the default step size, early stopping; trained at pb 0.5, listed at 0.3 ... 0.7).
 BEC4_CURVES_ARGS := --channel bec --bits 4 --policies hc-bits --pb-values 0.3 0.4 0.5 0.6 0.7 --fig2-pb 0.5 --zoo runs/zoo/index.csv --zoo-recipe small-step-best
 # Block fading without receiver CSI: the pilot receivers (eight pilot steps, then coherent decoding with the
-# MMSE gain estimate).
-NOCSI_CURVES_ARGS := --channel rayleigh --fading block --no-csi --policies hc-mmse:info=decentralized,pilot=8 hc-2phase:info=decentralized,pilot=8 --snr-min -4 --snr-max 14 --snr-step 2
+# MMSE gain estimate) and the zoo's default-recipe models of that channel (trained at 5 dB, listed at 4 ... 6).
+NOCSI_CURVES_ARGS := --channel rayleigh --fading block --no-csi --policies hc-mmse:info=decentralized,pilot=8 hc-2phase:info=decentralized,pilot=8 --snr-min -4 --snr-max 14 --snr-step 2 --zoo runs/zoo/index.csv
 
 curves-channels: $(STAMP)
 	$(BIN)/effcomm curves --out results/curves-channels $(RAYLEIGH_CURVES_ARGS) --fading fast --zoo runs/zoo/index.csv $(CHANNEL_RULE)

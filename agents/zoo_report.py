@@ -627,7 +627,6 @@ def _kept(path: Path) -> bool:
     return ignored.returncode != 0  # 0: ignored; 1: not ignored; 128: not a checkout
 
 
-
 def folder_readme(run_dir: Path, comparisons: list[dict[str, Any]] | None = None) -> str:
     """A zoo folder's model card, written from its own files (config.yml, the checkpoint,
     warm_start_evaluations.csv, evaluations.csv, final_eval.json) and, if given, the held-out comparisons

@@ -520,3 +520,26 @@ def test_the_committed_4_bit_figures_hold_every_listed_learned_point(
     _check_rule(fig2)
     assert {float(r["pb"]) for r in fig2} == {float(_make_words(variable, "--fig2-pb")[0])}
 
+
+def test_the_committed_block_fading_figure_without_csi_holds_every_listed_learned_point() -> None:
+    """Fig. 1 on block fading without CSI (``NOCSI_CURVES_ARGS``): both pilot receivers at every SNR of the
+    grid, and every zoo row of that channel (the default recipe: each seed at each SNR it is listed at)."""
+    from effcomm.curves import read_zoo_index
+
+    specs = _make_words("NOCSI_CURVES_ARGS", "--policies")
+    lo, hi, step = (float(_make_words("NOCSI_CURVES_ARGS", f"--snr-{w}")[0]) for w in ("min", "max", "step"))
+    snrs = sorted(float(x) for x in np.round(np.arange(lo, hi + 1e-9, step), 6))
+    rows = _rows(FIGURES / "fig1_rayleigh-block-nocsi.csv")
+    _check_rule(rows)
+    for spec in specs:
+        assert sorted(float(r["snr_db"]) for r in rows if r["policy"] == spec) == snrs, spec
+    learned = sorted((r["spec"], float(r["snr_db"])) for r in rows if r["recipe"])
+    listed = sorted(
+        (z.listed, float(z.snr_db))
+        for z in read_zoo_index(
+            ROOT / "runs" / "zoo" / "index.csv", recipes=["default"], channels=["rayleigh-block-nocsi"]
+        )
+        if z.snr_db is not None and float(z.snr_db) in snrs
+    )
+    assert learned == listed and len({spec for spec, _ in learned}) == 3
+    assert {(r["channel"], r["fading"], r["csi"]) for r in rows} == {("rayleigh", "block", "False")}
