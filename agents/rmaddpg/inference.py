@@ -150,16 +150,22 @@ else:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _quartic(t: np.float32, t2: np.float32, c0: Any, c1: Any, c2: Any, c3: Any, c4: Any) -> np.float32:
+    """``c₀ + c₁t + c₂t² + c₃t³ + c₄t⁴`` by Estrin's scheme in fused multiply-adds,
+    ``fma(t², fma(c₄, t², fma(c₃, t, c₂)), fma(c₁, t, c₀))`` (``t2`` = ``t·t``): four roundings."""
+    return _fma32(t2, _fma32(c4, t2, _fma32(c3, t, c2)), _fma32(c1, t, c0))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def tanh32(x: np.float32) -> np.float32:
-    """tanh(x) in float32: ``t = min(x², 9.1²)``, ``clamp(x·P(t)/Q(t), ±1)`` with P and Q by Estrin's scheme
-    (``fma(t², fma(c₄, t², fma(c₃, t, c₂)), fma(c₁, t, c₀))``): a fixed sequence of IEEE operations,
-    within 5.3 ulp, odd,
-    exactly ±1 beyond ±9.1 (there ``x·P/Q`` is ``x/9.1`` times the rational's value at 9.1, at least 1)."""
+    """tanh(x) in float32: ``t = min(x², 9.1²)``, ``clamp(x·P(t)/Q(t), ±1)`` with P and Q by
+    :func:`_quartic`: a fixed sequence of IEEE operations, within 5.3 ulp, odd, exactly ±1 beyond ±9.1
+    (there ``x·P/Q`` is ``x/9.1`` times the rational's value at 9.1, at least 1)."""
     one = np.float32(1.0)
     t = min(x * x, _TANH_CLAMP2)
     t2 = t * t
-    p = _fma32(t2, _fma32(_P4, t2, _fma32(_P3, t, _P2)), _fma32(_P1, t, _P0))
-    q = _fma32(t2, _fma32(_Q4, t2, _fma32(_Q3, t, _Q2)), _fma32(_Q1, t, _Q0))
+    p = _quartic(t, t2, _P0, _P1, _P2, _P3, _P4)
+    q = _quartic(t, t2, _Q0, _Q1, _Q2, _Q3, _Q4)
     return min(max(x * p / q, -one), one)
 
 
@@ -170,8 +176,8 @@ def sigmoid32(x: np.float32) -> np.float32:
     σ ≥ ½; exactly 0 and 1 beyond ±18.2."""
     t = min(x * x, _SIGMOID_CLAMP2)
     t2 = t * t
-    p = _fma32(t2, _fma32(_S4, t2, _fma32(_S3, t, _S2)), _fma32(_S1, t, _S0))
-    q = _fma32(t2, _fma32(_R4, t2, _fma32(_R3, t, _R2)), _fma32(_R1, t, _R0))
+    p = _quartic(t, t2, _S0, _S1, _S2, _S3, _S4)
+    q = _quartic(t, t2, _R0, _R1, _R2, _R3, _R4)
     return min(max(_fma32(x, p / q, _HALF), np.float32(0.0)), np.float32(1.0))
 
 
